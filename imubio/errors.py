@@ -1,0 +1,38 @@
+"""The errors and warnings imubio raises.
+
+Every error derives from :class:`ImubioError`, itself a ``ValueError``, so a
+caller can catch one class for anything the suite rejects. Messages say what
+was given, what was expected and what to do.
+"""
+
+
+class ImubioError(ValueError):
+    """Base class of every error imubio raises on bad input."""
+
+
+class C3DError(ImubioError):
+    """A C3D file cannot be read or written (names the file and what is wrong)."""
+
+
+class LabelError(ImubioError):
+    """A marker or analog label was asked for that the recording does not have."""
+
+
+class StudyError(ImubioError):
+    """A study file is missing, malformed, or names something that is not there."""
+
+
+class DegenerateInputError(ImubioError):
+    """Input that cannot determine the quantity asked for (too few, collinear, NaN)."""
+
+
+class ImubioWarning(UserWarning):
+    """Base class of every warning imubio emits."""
+
+
+class DegenerateGeometryWarning(ImubioWarning):
+    """Input that determines the result only poorly (near-collinear, near-degenerate)."""
+
+
+class SaturationWarning(ImubioWarning):
+    """A sensor channel reached its output rail; affected samples are flagged."""
