@@ -36,3 +36,12 @@ class DegenerateGeometryWarning(ImubioWarning):
 
 class SaturationWarning(ImubioWarning):
     """A sensor channel reached its output rail; affected samples are flagged."""
+
+
+class CSVError(ImubioError):
+    """An IMU CSV table cannot be read (names the file and what is wrong)."""
+
+
+class C3DWarning(ImubioWarning):
+    """A C3D file has a recoverable defect (truncated data, inconsistent header);
+    the message names the file, the defect and what was read instead."""

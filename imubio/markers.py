@@ -1,0 +1,414 @@
+"""Marker clusters and segment frames.
+
+The first dimension of every array is time; positions are in metres in the lab
+frame G (z up) unless a name says otherwise; a missing marker sample is NaN.
+Frames: M is a technical marker cluster's frame (defined by its reference
+configuration), B the anatomical segment frame (the thigh, see
+:func:`segment_frame`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import interpolate
+
+from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError
+
+__all__ = [
+    "ClusterFit",
+    "fit_cluster",
+    "cluster_reference",
+    "segment_frame",
+    "fill_gaps",
+    "gap_fraction",
+]
+
+
+@dataclass(frozen=True)
+class ClusterFit:
+    """Frame-by-frame rigid fit of a marker cluster (see :func:`fit_cluster`).
+
+    Attributes
+    ----------
+    R_G_M : ndarray, shape (N, 3, 3)
+        Orientation of the cluster frame M in G (``v_G = R_G_M @ v_M``); NaN
+        in frames that cannot be fitted.
+    p_G_M : ndarray, shape (N, 3)
+        Origin of M in G [m]; NaN likewise.
+    rms : ndarray, shape (N,)
+        Root-mean-square distance between the visible markers and the fitted
+        reference [m]; NaN likewise.
+    n_visible : ndarray of int, shape (N,)
+        Number of markers used in each frame.
+    collinear : ndarray of bool, shape (N,)
+        Frames with at least 3 visible markers that were nevertheless left
+        NaN because those markers are (nearly) collinear in the reference, so
+        the rotation about their line is undetermined.
+    """
+
+    R_G_M: NDArray[np.float64]
+    p_G_M: NDArray[np.float64]
+    rms: NDArray[np.float64]
+    n_visible: NDArray[np.int64]
+    collinear: NDArray[np.bool_]
+
+
+def fit_cluster(
+    points_G: ArrayLike, reference_M: ArrayLike, *, collinear_tol: float = 1e-3
+) -> ClusterFit:
+    """Least-squares rigid fit of a marker cluster to its reference, frame by frame.
+
+    For each frame, finds the rotation ``R_G_M`` and origin ``p_G_M`` that
+    minimise ``Σ_i |points_G[i] - (R_G_M @ reference_M[i] + p_G_M)|²`` over
+    the visible markers (Söderkvist & Wedin 1993; Challis 1995; the same
+    SVD construction as the paper's eq. 2–5): with centred coordinates and
+    the cross-dispersion ``C = Σ x_i r_i^T = U W V^T``,
+    ``R = U diag(1, 1, det(U V^T)) V^T``, which is always a proper rotation
+    (the det correction handles planar clusters and noisy or mirrored data
+    that would otherwise give a reflection). Vectorised: one batched SVD over
+    all frames with a visibility mask per frame.
+
+    Frames with fewer than 3 visible markers give NaN. Frames whose visible
+    markers are collinear in the reference (second principal spread below
+    ``collinear_tol`` times the first) also give NaN, are flagged in
+    ``collinear`` and raise one :class:`DegenerateGeometryWarning`.
+
+    Parameters
+    ----------
+    points_G : array_like, shape (N, M, 3)
+        Measured marker positions in G [m]; NaN = not visible.
+    reference_M : array_like, shape (M, 3)
+        The same markers in the cluster frame M [m] (e.g. from
+        :func:`cluster_reference`); NaN rows are treated as never visible.
+    collinear_tol : float, default 1e-3
+        Relative threshold of the collinearity test (ratio of the second to
+        the first singular value of the centred visible reference markers).
+
+    Returns
+    -------
+    ClusterFit
+        ``R_G_M`` (N, 3, 3), ``p_G_M`` (N, 3) [m], ``rms`` (N,) [m],
+        ``n_visible`` (N,), ``collinear`` (N,).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> ref = np.array([[0.05, 0, 0], [0, 0.05, 0], [-0.05, 0, 0], [0, -0.04, 0.02]])
+    >>> R_true = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix()
+    >>> pts = (ref @ R_true.T + [0.1, 0.2, 0.9])[None]
+    >>> pts[0, 3] = np.nan                      # one marker hidden: 3 still visible
+    >>> fit = fit_cluster(pts, ref)
+    >>> bool(np.allclose(fit.R_G_M[0], R_true)), np.round(fit.p_G_M[0], 6), fit.n_visible
+    (True, array([0.1, 0.2, 0.9]), array([3]))
+    """
+    X = np.asarray(points_G, dtype=float)
+    ref = np.asarray(reference_M, dtype=float)
+    if X.ndim != 3 or X.shape[2] != 3:
+        raise DegenerateInputError(f"points_G has shape {X.shape}; expected (N, M, 3).")
+    if ref.shape != X.shape[1:]:
+        raise DegenerateInputError(
+            f"reference_M has shape {ref.shape}; expected {X.shape[1:]} (one row per "
+            "marker of points_G, same order)."
+        )
+    n = X.shape[0]
+    vis = np.isfinite(X).all(axis=2) & np.isfinite(ref).all(axis=1)[None, :]
+    w = vis.astype(float)
+    nv = vis.sum(axis=1)
+    Xz = np.where(vis[..., None], X, 0.0)
+    Rz = np.where(vis[..., None], ref[None], 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cx = Xz.sum(axis=1) / nv[:, None]
+        cr = Rz.sum(axis=1) / nv[:, None]
+    enough = nv >= 3
+    cx[~enough] = 0.0
+    cr[~enough] = 0.0
+    Xc = (Xz - cx[:, None]) * w[..., None]
+    Rc = (Rz - cr[:, None]) * w[..., None]
+    # reference geometry of the visible subset: collinear -> rotation undetermined
+    sref = np.linalg.svd(Rc, compute_uv=False)  # (N, 3), descending
+    with np.errstate(invalid="ignore", divide="ignore"):
+        collinear = enough & ~(sref[:, 1] > collinear_tol * sref[:, 0])
+    ok = enough & ~collinear
+    C = np.swapaxes(Xc, 1, 2) @ Rc  # Σ x r^T, (N, 3, 3)
+    U, _, Vt = np.linalg.svd(C)
+    d = np.sign(np.linalg.det(U @ Vt))
+    d[d == 0] = 1.0
+    U[:, :, 2] *= d[:, None]
+    R = U @ Vt
+    p = cx - np.einsum("nij,nj->ni", R, cr)
+    resid = Xz - (np.einsum("nij,mj->nmi", R, np.where(np.isfinite(ref), ref, 0.0)) + p[:, None])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt((np.einsum("nmi,nmi->nm", resid, resid) * w).sum(axis=1) / nv)
+    R[~ok] = np.nan
+    p[~ok] = np.nan
+    rms = np.where(ok, rms, np.nan)
+    if collinear.any():
+        warnings.warn(
+            f"{int(collinear.sum())} of {n} frames have >= 3 visible markers that are "
+            "collinear in the reference; they are left NaN (see ClusterFit.collinear). "
+            "Check the cluster design or which markers drop out.",
+            DegenerateGeometryWarning,
+            stacklevel=2,
+        )
+    return ClusterFit(R_G_M=R, p_G_M=p, rms=rms, n_visible=nv.astype(np.int64), collinear=collinear)
+
+
+def cluster_reference(points_G: ArrayLike) -> NDArray[np.float64]:
+    """Reference configuration of a marker cluster from a static stretch.
+
+    The markers' mean positions over the stretch are taken as a first
+    reference; every frame is fitted to it (:func:`fit_cluster`), the markers
+    are mapped into that cluster frame and averaged again (so slight sway
+    during the "static" stretch does not blur the shape). The result is
+    expressed in a local frame M: origin at the markers' centroid, axes along
+    the principal axes of the configuration (largest spread first), signs
+    fixed so that marker 0 has non-negative x and y coordinates, and
+    z = x × y (right-handed).
+
+    Parameters
+    ----------
+    points_G : array_like, shape (N, M, 3)
+        Cluster markers in G during a static stretch [m]; NaN allowed.
+
+    Returns
+    -------
+    reference_M : ndarray, shape (M, 3)
+        Marker positions in the cluster frame M [m].
+
+    Raises
+    ------
+    DegenerateInputError
+        If fewer than 3 markers, a marker is never visible, no frame has 3
+        visible markers, or the markers are collinear.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> ref = np.array([[0.06, 0, 0], [0, 0.05, 0], [-0.06, 0, 0], [0, -0.05, 0.01]])
+    >>> pts = ref[None] + [0.3, 0.4, 0.8] + 1e-4 * rng.standard_normal((200, 4, 3))
+    >>> est = cluster_reference(pts)
+    >>> d = lambda a: np.linalg.norm(a[:, None] - a[None], axis=2)  # inter-marker distances
+    >>> bool(np.abs(d(est) - d(ref)).max() < 5e-5)
+    True
+    """
+    X = np.asarray(points_G, dtype=float)
+    if X.ndim != 3 or X.shape[2] != 3:
+        raise DegenerateInputError(f"points_G has shape {X.shape}; expected (N, M, 3).")
+    m = X.shape[1]
+    if m < 3:
+        raise DegenerateInputError(f"points_G has {m} markers; a cluster needs at least 3.")
+    seen = np.isfinite(X).all(axis=2).any(axis=0)
+    if not seen.all():
+        raise DegenerateInputError(
+            f"marker(s) {np.flatnonzero(~seen).tolist()} (0-based) are never visible in the "
+            "static stretch; drop them or choose another stretch."
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ref = np.nanmean(np.where(np.isfinite(X).all(axis=2, keepdims=True), X, np.nan), axis=0)
+    for _ in range(2):
+        fit = fit_cluster(X, ref)
+        good = np.isfinite(fit.rms)
+        if not good.any():
+            raise DegenerateInputError(
+                "no frame of the static stretch has 3 non-collinear visible markers."
+            )
+        local = np.einsum("nji,nmj->nmi", fit.R_G_M[good], X[good] - fit.p_G_M[good][:, None])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            ref = np.nanmean(local, axis=0)
+    ref = ref - ref.mean(axis=0)
+    _, s, Vt = np.linalg.svd(ref, full_matrices=True)
+    if s[1] <= 1e-3 * s[0]:
+        raise DegenerateInputError("the cluster markers are collinear; the cluster frame is undefined.")
+    axes = Vt.copy()  # rows: principal axes
+    for k in range(2):
+        if ref[0] @ axes[k] < 0:
+            axes[k] = -axes[k]
+    axes[2] = np.cross(axes[0], axes[1])
+    return ref @ axes.T
+
+
+def segment_frame(
+    proximal: ArrayLike,
+    lateral_distal: ArrayLike,
+    medial_distal: ArrayLike,
+    side: str = "right",
+    *,
+    com_fraction: float = 0.4095,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Thigh frame B and its origin (the COM) from three anatomical markers.
+
+    With GT = ``proximal`` (greater trochanter), LFE/MFE the lateral/medial
+    femoral epicondyles and K = (LFE + MFE) / 2:
+
+    - ``y_B`` = unit vector from K to GT (up along the thigh);
+    - ``z_B`` = LFE − MFE for a right thigh (MFE − LFE for a left one), made
+      perpendicular to ``y_B`` and normalised (points to the subject's right);
+    - ``x_B = y_B × z_B`` (anterior); ``R_G_B = [x_B y_B z_B]`` as columns;
+    - origin = GT + ``com_fraction`` · (K − GT) (segment COM; 0.4095 from the
+      proximal end is de Leva 1996, male thigh).
+
+    Vectorised over any leading dimensions. Inputs with NaN give NaN; finite
+    but degenerate frames (coincident markers, or epicondyle line parallel to
+    the thigh axis) give NaN and one :class:`DegenerateGeometryWarning`.
+
+    Parameters
+    ----------
+    proximal, lateral_distal, medial_distal : array_like, shape (..., 3)
+        GT, LFE and MFE positions in G [m].
+    side : {"right", "left"}, default "right"
+        Which thigh.
+    com_fraction : float, default 0.4095
+        COM position from GT towards K, as a fraction of the thigh length.
+
+    Returns
+    -------
+    R_G_B : ndarray, shape (..., 3, 3)
+        Orientation of B in G (``v_G = R_G_B @ v_B``).
+    origin_G : ndarray, shape (..., 3)
+        Origin of B (the COM) in G [m].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> R_G_B, com = segment_frame([0, 0, 0.9], [0.05, 0, 0.5], [-0.05, 0, 0.5])
+    >>> R_G_B + 0.0      # subject faces +y of G, right side towards +x
+    array([[0., 0., 1.],
+           [1., 0., 0.],
+           [0., 1., 0.]])
+    >>> np.round(com, 4) + 0.0
+    array([0.    , 0.    , 0.7362])
+    """
+    gt = np.asarray(proximal, dtype=float)
+    lfe = np.asarray(lateral_distal, dtype=float)
+    mfe = np.asarray(medial_distal, dtype=float)
+    for a, nm in ((gt, "proximal"), (lfe, "lateral_distal"), (mfe, "medial_distal")):
+        if a.ndim < 1 or a.shape[-1] != 3:
+            raise DegenerateInputError(f"{nm} has shape {a.shape}; expected (..., 3).")
+    if side not in ("right", "left"):
+        raise ImubioError(f"side = {side!r}; expected 'right' or 'left'.")
+    gt, lfe, mfe = np.broadcast_arrays(gt, lfe, mfe)
+    knee = 0.5 * (lfe + mfe)
+    yv = gt - knee
+    zv = lfe - mfe if side == "right" else mfe - lfe
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ly = np.linalg.norm(yv, axis=-1, keepdims=True)
+        y = yv / ly
+        zp = zv - np.sum(zv * y, axis=-1, keepdims=True) * y
+        lz = np.linalg.norm(zp, axis=-1, keepdims=True)
+        z = zp / lz
+        bad = (ly[..., 0] <= 1e-9) | (lz[..., 0] <= 1e-6 * np.maximum(np.linalg.norm(zv, axis=-1), 1e-300))
+    finite = np.isfinite(gt).all(-1) & np.isfinite(lfe).all(-1) & np.isfinite(mfe).all(-1)
+    bad = bad & finite
+    x = np.cross(y, z)
+    R = np.stack([x, y, z], axis=-1)
+    origin = gt + float(com_fraction) * (knee - gt)
+    if bad.any():
+        R[bad] = np.nan
+        origin = origin.copy()
+        origin[bad] = np.nan
+        warnings.warn(
+            f"{int(bad.sum())} frame(s) have coincident markers or an epicondyle line "
+            "parallel to the thigh axis; their segment frame is NaN. Check the labels.",
+            DegenerateGeometryWarning,
+            stacklevel=2,
+        )
+    return R, origin
+
+
+def fill_gaps(x: ArrayLike, fs: float, max_gap_s: float) -> NDArray[np.float64]:
+    """Fill short interior gaps by cubic-spline interpolation.
+
+    Each channel (every trailing index of ``x``) is interpolated with a
+    not-a-knot cubic spline through its valid samples; only interior NaN runs
+    of at most ``max_gap_s`` (a run of n missing samples lasts n / fs) are
+    filled. Longer gaps, and NaN at the start or end, stay NaN.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, ...)
+        Time series sampled at ``fs`` (e.g. markers (N, M, 3) [m]); NaN = missing.
+    fs : float
+        Sampling rate [Hz].
+    max_gap_s : float
+        Longest gap to fill [s].
+
+    Returns
+    -------
+    x_filled : ndarray, shape (N, ...)
+        Copy of ``x`` with the short gaps filled.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(10) / 100.0
+    >>> x = t**3
+    >>> x[[3, 4]] = np.nan                       # 20 ms gap
+    >>> bool(np.allclose(fill_gaps(x, 100.0, max_gap_s=0.05), t**3))
+    True
+    >>> int(np.isnan(fill_gaps(x, 100.0, max_gap_s=0.01)).sum())
+    2
+    """
+    from imubio.signals import _check_fs
+
+    fs = _check_fs(fs)
+    x = np.asarray(x, dtype=float)
+    if x.ndim < 1 or x.shape[0] == 0:
+        raise DegenerateInputError(f"x has shape {x.shape}; expected (N, ...) with N >= 1.")
+    X = x.reshape(x.shape[0], -1).copy()
+    n = X.shape[0]
+    t = np.arange(n) / fs
+    max_n = int(np.floor(float(max_gap_s) * fs + 1e-9))
+    miss_all = np.isnan(X)
+    for c in np.flatnonzero(miss_all.any(axis=0)):  # channels, not samples
+        miss = miss_all[:, c]
+        ok = ~miss
+        if ok.sum() < 2:
+            continue
+        edges = np.diff(np.concatenate([[0], miss.astype(np.int8), [0]]))
+        starts = np.flatnonzero(edges == 1)
+        stops = np.flatnonzero(edges == -1)  # exclusive
+        keep = (starts > 0) & (stops < n) & (stops - starts <= max_n)
+        if not keep.any():
+            continue
+        lengths = stops[keep] - starts[keep]
+        idx = np.repeat(starts[keep], lengths) + (np.arange(lengths.sum()) - np.repeat(lengths.cumsum() - lengths, lengths))
+        if ok.sum() >= 3:
+            X[idx, c] = interpolate.CubicSpline(t[ok], X[ok, c])(t[idx])
+        else:
+            X[idx, c] = np.interp(t[idx], t[ok], X[ok, c])
+    return X.reshape(x.shape)
+
+
+def gap_fraction(x: ArrayLike) -> NDArray[np.float64]:
+    """Fraction of samples missing, per marker.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, M, 3) or (N, 3)
+        Marker trajectories; a sample is missing if any coordinate is NaN.
+
+    Returns
+    -------
+    fraction : ndarray, shape (M,) (or () for (N, 3) input)
+        Missing fraction in [0, 1] per marker.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.zeros((4, 2, 3))
+    >>> x[0, 1, 2] = np.nan
+    >>> gap_fraction(x)
+    array([0.  , 0.25])
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim < 2 or x.shape[-1] != 3 or x.shape[0] == 0:
+        raise DegenerateInputError(f"x has shape {x.shape}; expected (N, M, 3) or (N, 3), N >= 1.")
+    return np.isnan(x).any(axis=-1).mean(axis=0)

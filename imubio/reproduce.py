@@ -1,0 +1,74 @@
+"""``python -m imubio reproduce``: run every notebook top to bottom, in place.
+
+Each notebook is executed in a fresh kernel from its own folder (so the order is
+always restart-and-run-all), its outputs are stored back into the ``.ipynb`` (so
+nbval has the reference to compare against), and its figures land in ``figures/``.
+No timings or other varying metadata are written, so on an unchanged checkout a
+rerun leaves ``git status`` clean. Progress goes to stderr, one line a notebook.
+
+The study the notebooks read is ``$IMUBIO_STUDY`` (default ``data/study.toml``).
+Running the suite on your own study rewrites the notebooks' stored outputs with your
+results; your data files are only ever read.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from imubio.errors import ImubioError
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = PROJECT_ROOT / "notebooks"
+KERNEL = "python3"
+
+
+def notebook_paths(folder: str | os.PathLike | None = None) -> list[Path]:
+    """The suite's notebooks in reading order (their names start with a number)."""
+    folder = Path(folder) if folder is not None else NOTEBOOKS
+    paths = sorted(folder.glob("[0-9][0-9]_*.ipynb"))
+    if not paths:
+        raise ImubioError(f"no notebooks named NN_*.ipynb in {folder}")
+    return paths
+
+
+def execute_notebook(path: Path, timeout_s: int = 900) -> None:
+    """Execute one notebook in a fresh kernel and write its outputs back in place.
+
+    Raises
+    ------
+    ImubioError
+        A cell raised; the message names the notebook and the cell's error.
+    """
+    import nbformat
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    nb = nbformat.read(path, as_version=4)
+    client = NotebookClient(nb, timeout=timeout_s, kernel_name=KERNEL, record_timing=False,
+                            resources={"metadata": {"path": str(path.parent)}})
+    try:
+        client.execute()
+    except CellExecutionError as err:
+        raise ImubioError(f"{path.name} failed:\n{err}") from None
+    # Keep only what JupyterLab needs to start the kernel; nothing machine-specific.
+    nb.metadata = {
+        "kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
+                       "name": KERNEL},
+        "language_info": {"name": "python", "pygments_lexer": "ipython3",
+                          "file_extension": ".py", "mimetype": "text/x-python"},
+    }
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+    nbformat.write(nb, path)
+
+
+def reproduce(folder: str | os.PathLike | None = None) -> None:
+    """Execute every notebook of the suite in order, in place, with progress on stderr."""
+    paths = notebook_paths(folder)
+    for i, path in enumerate(paths, 1):
+        print(f"[{i}/{len(paths)}] running {path.name} ...", file=sys.stderr, flush=True)
+        execute_notebook(path)
+    print(f"done: {len(paths)} notebooks executed; figures in "
+          f"{os.environ.get('IMUBIO_FIGURES') or PROJECT_ROOT / 'figures'}", file=sys.stderr)

@@ -1,0 +1,209 @@
+"""Tests of imubio.markers: rigid cluster fit, reference, thigh frame, gaps."""
+
+import warnings
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError
+from imubio.markers import cluster_reference, fill_gaps, fit_cluster, gap_fraction, segment_frame
+from imubio.rotations import rotation_angle
+
+REF = np.array([[0.06, 0.0, 0.0], [0.0, 0.05, 0.01], [-0.06, 0.0, 0.0], [0.0, -0.05, -0.01]])
+
+
+def _frames(rng, n, ref=REF, sigma=0.0):
+    R = Rotation.random(n, random_state=rng).as_matrix()
+    p = rng.uniform(-1, 1, size=(n, 3))
+    pts = np.einsum("nij,mj->nmi", R, ref) + p[:, None] + rng.normal(scale=sigma, size=(n,) + ref.shape)
+    return R, p, pts
+
+
+def test_fit_cluster_exact_vectorised():
+    rng = np.random.default_rng(1)
+    R, p, pts = _frames(rng, 500)
+    fit = fit_cluster(pts, REF)
+    assert np.allclose(fit.R_G_M, R, atol=1e-12)
+    assert np.allclose(fit.p_G_M, p, atol=1e-12)
+    assert np.all(fit.rms < 1e-12)
+    assert np.all(fit.n_visible == 4)
+    assert np.allclose(np.linalg.det(fit.R_G_M), 1.0)
+
+
+def test_fit_cluster_matches_scipy_align_vectors_single_frames():
+    rng = np.random.default_rng(2)
+    R, p, pts = _frames(rng, 20, sigma=1e-3)
+    fit = fit_cluster(pts, REF)
+    for k in range(20):  # the reference solution, frame by frame
+        a = pts[k] - pts[k].mean(axis=0)
+        b = REF - REF.mean(axis=0)
+        rot, _ = Rotation.align_vectors(a, b)
+        assert np.allclose(fit.R_G_M[k], rot.as_matrix(), atol=1e-10)
+
+
+def test_fit_cluster_noise_tolerance_and_rms():
+    rng = np.random.default_rng(3)
+    sigma, n, m = 1e-4, 4000, 4  # Optotrak-like 0.1 mm
+    R, p, pts = _frames(rng, n, sigma=sigma)
+    fit = fit_cluster(pts, REF)
+    err = rotation_angle(np.swapaxes(R, 1, 2) @ fit.R_G_M)
+    # small-angle error per axis ~ sigma / sqrt(sum of squared distances perpendicular to
+    # that axis); the smallest such sum bounds it; 5 standard errors for the worst frame
+    c = REF - REF.mean(axis=0)
+    spread = np.sum(c**2) - np.max(np.linalg.eigvalsh(c.T @ c))
+    assert err.max() < 5 * np.sqrt(3) * sigma / np.sqrt(spread)
+    # E[sum of squared residuals] = sigma^2 (3m - 6) -> rms^2 mean = sigma^2 (3m - 6) / m
+    assert abs(np.mean(fit.rms**2) / (sigma**2 * (3 * m - 6) / m) - 1) < 0.05
+
+
+def test_fit_cluster_nan_markers_and_too_few():
+    rng = np.random.default_rng(4)
+    R, p, pts = _frames(rng, 3)
+    pts[1, 0] = np.nan  # three left: still determined
+    pts[2, :2] = np.nan  # two left: NaN
+    fit = fit_cluster(pts, REF)
+    assert np.array_equal(fit.n_visible, [4, 3, 2])
+    assert np.allclose(fit.R_G_M[:2], R[:2], atol=1e-12)
+    assert np.isnan(fit.R_G_M[2]).all() and np.isnan(fit.p_G_M[2]).all() and np.isnan(fit.rms[2])
+    assert not fit.collinear.any()
+
+
+def test_fit_cluster_planar_cluster_needs_reflection_correction():
+    rng = np.random.default_rng(5)
+    planar = np.array([[0.05, 0, 0], [0, 0.04, 0], [-0.05, 0.01, 0], [0.01, -0.06, 0]])
+    R, p, pts = _frames(rng, 200, ref=planar)
+    fit = fit_cluster(pts, planar)
+    assert np.allclose(fit.R_G_M, R, atol=1e-10)
+    # independent check that the plain U V^T (paper's eq. 4) would have been a reflection
+    a = pts - pts.mean(axis=1, keepdims=True)
+    b = planar - planar.mean(axis=0)
+    U, _, Vt = np.linalg.svd(np.swapaxes(a, 1, 2) @ b)
+    assert (np.linalg.det(U @ Vt) < 0).any()
+
+
+def test_fit_cluster_mirrored_data_gives_proper_rotation():
+    chiral = np.array([[0.06, 0, 0], [0, 0.05, 0], [-0.04, 0, 0.02], [0.01, -0.05, 0.03]])
+    mirrored = chiral * [1.0, 1.0, -1.0]  # a mirror image no rotation can produce
+    fit = fit_cluster(mirrored[None], chiral)
+    assert np.isclose(np.linalg.det(fit.R_G_M[0]), 1.0)
+    assert fit.rms[0] > 1e-3  # the mismatch shows in the residual, not as a reflection
+
+
+def test_fit_cluster_collinear_visible_markers_nan_and_flagged():
+    ref = np.array([[0.0, 0, 0], [0.05, 0, 0], [0.1, 0, 0], [0.0, 0.05, 0]])
+    pts = np.tile(ref, (3, 1, 1)) + 0.5
+    pts[1, 3] = np.nan  # the three left are on a line
+    with pytest.warns(DegenerateGeometryWarning, match="collinear"):
+        fit = fit_cluster(pts, ref)
+    assert np.array_equal(fit.collinear, [False, True, False])
+    assert np.isnan(fit.R_G_M[1]).all()
+    assert np.isfinite(fit.R_G_M[[0, 2]]).all()
+
+
+def test_fit_cluster_bad_shapes_raise():
+    with pytest.raises(DegenerateInputError, match=r"\(N, M, 3\)"):
+        fit_cluster(np.zeros((4, 3)), REF)
+    with pytest.raises(DegenerateInputError, match="reference_M"):
+        fit_cluster(np.zeros((2, 4, 3)), REF[:3])
+
+
+def test_cluster_reference_recovers_shape_and_is_lab_independent():
+    rng = np.random.default_rng(6)
+    sigma = 1e-4
+    R = Rotation.random(random_state=rng).as_matrix()
+    pts = (REF @ R.T + [0.3, 0.2, 0.9])[None] + rng.normal(scale=sigma, size=(400, 4, 3))
+    pts[rng.random((400, 4)) < 0.05] = np.nan
+    est = cluster_reference(pts)
+    d = lambda a: np.linalg.norm(a[:, None] - a[None], axis=2)  # noqa: E731
+    # mean of ~380 samples: distance error std ~ sigma * sqrt(2/380); allow 6x
+    assert np.abs(d(est) - d(REF)).max() < 6 * sigma * np.sqrt(2 / 380)
+    assert np.allclose(est.mean(axis=0), 0.0, atol=1e-12)
+    assert est[0, 0] >= 0 and est[0, 1] >= 0
+    # the same cluster seen from another lab orientation gives the same reference
+    R2 = Rotation.random(random_state=rng).as_matrix()
+    est2 = cluster_reference(np.einsum("ij,nmj->nmi", R2, pts))
+    assert np.allclose(est, est2, atol=1e-9, equal_nan=False)
+
+
+def test_cluster_reference_invisible_marker_raises():
+    pts = np.tile(REF, (10, 1, 1))
+    pts[:, 2] = np.nan
+    with pytest.raises(DegenerateInputError, match=r"\[2\]"):
+        cluster_reference(pts)
+
+
+def test_segment_frame_definition_right_and_left():
+    rng = np.random.default_rng(7)
+    gt = rng.normal(size=(50, 3))
+    lfe = gt + [0.05, 0.01, -0.4] + 0.01 * rng.normal(size=(50, 3))
+    mfe = gt + [-0.05, 0.0, -0.41] + 0.01 * rng.normal(size=(50, 3))
+    R, origin = segment_frame(gt, lfe, mfe)
+    k = (lfe + mfe) / 2
+    y = (gt - k) / np.linalg.norm(gt - k, axis=1, keepdims=True)
+    assert np.allclose(R[:, :, 1], y)
+    assert np.allclose(np.sum(R[:, :, 2] * (lfe - mfe), axis=1), np.linalg.norm(
+        (lfe - mfe) - np.sum((lfe - mfe) * y, axis=1, keepdims=True) * y, axis=1))
+    assert np.allclose(R[:, :, 0], np.cross(R[:, :, 1], R[:, :, 2]))
+    assert np.allclose(np.swapaxes(R, 1, 2) @ R, np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(R), 1.0)
+    assert np.allclose(origin, gt + 0.4095 * (k - gt))
+    R_left, _ = segment_frame(gt, lfe, mfe, side="left")
+    assert np.allclose(R_left[:, :, 2], -R[:, :, 2])
+    assert np.allclose(R_left[:, :, 1], R[:, :, 1])
+    assert np.allclose(np.linalg.det(R_left), 1.0)
+
+
+def test_segment_frame_nan_and_degenerate():
+    gt = np.array([[0, 0, 0.9], [np.nan, 0, 0.9], [0, 0, 0.9]])
+    lfe = np.array([[0.05, 0, 0.5], [0.05, 0, 0.5], [0.0, 0, 0.5]])
+    mfe = np.array([[-0.05, 0, 0.5], [-0.05, 0, 0.5], [0.0, 0, 0.5]])  # frame 2: LFE = MFE
+    with pytest.warns(DegenerateGeometryWarning, match="1 frame"):
+        R, origin = segment_frame(gt, lfe, mfe)
+    assert np.isfinite(R[0]).all()
+    assert np.isnan(R[1]).all() and np.isnan(R[2]).all() and np.isnan(origin[2]).all()
+    with pytest.raises(ImubioError, match="side"):
+        segment_frame(gt[0], lfe[0], mfe[0], side="up")
+
+
+def test_segment_frame_nan_only_no_warning():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        R, _ = segment_frame([np.nan] * 3, [0.05, 0, 0.5], [-0.05, 0, 0.5])
+    assert np.isnan(R).all()
+
+
+def test_fill_gaps_cubic_exact_and_long_gaps_stay():
+    fs = 100.0
+    t = np.arange(200) / fs
+    truth = np.stack([t**3 - t, 2 * t**2, 0 * t + 1.0], axis=1)[:, None, :].repeat(2, axis=1)
+    x = truth.copy()
+    x[10:15, 0] = np.nan  # 50 ms: filled
+    x[50:80, 1] = np.nan  # 300 ms: too long
+    x[:3, 1] = np.nan  # leading: stays
+    x[-2:, 0, 2] = np.nan  # trailing: stays
+    out = fill_gaps(x, fs, max_gap_s=0.1)
+    assert np.allclose(out[10:15, 0], truth[10:15, 0], atol=1e-10)  # cubic spline reproduces cubics
+    assert np.isnan(out[50:80, 1]).all() and np.isnan(out[:3, 1]).all()
+    assert np.isnan(out[-2:, 0, 2]).all()
+    expected_nan = np.isnan(x)
+    expected_nan[10:15, 0] = False
+    assert np.array_equal(np.isnan(out), expected_nan)
+    assert np.array_equal(out[~np.isnan(x)], x[~np.isnan(x)])  # valid samples untouched
+
+
+def test_fill_gaps_boundary_length():
+    fs = 100.0
+    x = np.sin(np.arange(100) / 10.0)
+    x[20:25] = np.nan  # exactly 5 samples = 0.05 s
+    assert np.isfinite(fill_gaps(x, fs, max_gap_s=0.05)).all()
+    assert np.isnan(fill_gaps(x, fs, max_gap_s=0.049)).sum() == 5
+
+
+def test_gap_fraction_per_marker():
+    x = np.zeros((10, 3, 3))
+    x[:2, 0, 0] = np.nan
+    x[5, 2] = np.nan
+    assert np.allclose(gap_fraction(x), [0.2, 0.0, 0.1])
+    with pytest.raises(DegenerateInputError):
+        gap_fraction(np.zeros((10, 2)))

@@ -1,0 +1,330 @@
+"""Tests of imubio.simulate: determinism, file layout, and realism measured from the files.
+
+The realism checks read the generated files the way a user would (read_c3d, Welch PSD
+on static stretches found from the signals, six-position and turn sensitivities) and
+compare with the datasheet / DESIGN.md numbers written here as constants — never with
+the generator's own parameters.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.signal import welch
+
+from imubio.io import read_c3d
+from imubio.simulate import TwinConfig, generate
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+G = 9.81
+
+# DESIGN.md / datasheet values the realism checks measure against
+ACCEL_DENSITY_UG = 110.0          # µg/√Hz, ADXL203
+GYRO_DENSITY_DPS = 0.05           # (°/s)/√Hz, ADXRS150
+MARKER_SD_MM = np.array([0.1, 0.15, 0.1])  # per lab axis, y = camera depth
+ACCEL = ["IMU_AX", "IMU_AY", "IMU_AZ"]
+GYRO = ["IMU_GX", "IMU_GY", "IMU_GZ"]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("twin_small")
+    files = generate(out, TwinConfig.small(), progress=False)
+    return out, files
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+# ----------------------------------------------------------------------------- determinism
+
+def test_generate_small_twice_identical(small, tmp_path):
+    out, _ = small
+    generate(tmp_path, TwinConfig.small(), progress=False)
+    first, second = _tree(out), _tree(tmp_path)
+    assert sorted(first) == sorted(second)
+    for name in first:
+        assert first[name] == second[name], f"{name} differs between two runs"
+
+
+def test_generate_default_matches_committed_data(tmp_path):
+    # The full default config (about 10 s): data/ must be exactly what the code writes.
+    files = generate(tmp_path, progress=False)
+    fresh = _tree(tmp_path)
+    committed = _tree(DATA)
+    assert sorted(fresh) == sorted(committed), "data/ holds other files than generate writes"
+    for name in fresh:
+        assert fresh[name] == committed[name], f"data/{name} is not what generate writes"
+    assert len(files) == len(fresh)
+    assert sum(len(b) for b in committed.values()) < 6e6      # "a few MB"
+
+
+def test_generate_progress_lines(tmp_path, capsys):
+    files = generate(tmp_path, TwinConfig.small(), progress=True)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == len(files)
+    assert all(line.startswith("imubio generate: wrote ") for line in err)
+
+
+# ----------------------------------------------------------------------------- study file
+
+def test_study_toml_parses_and_files_exist():
+    study = tomllib.loads((DATA / "study.toml").read_text())
+    names = [study["ground_truth"]]
+    for key in ("characterisation", "poses", "sit_to_stand"):
+        names += study[key]["files"]
+    assert len(study["poses"]["files"]) == 5 and len(study["sit_to_stand"]["files"]) == 4
+    for name in names:
+        assert (DATA / name).is_file(), name
+    for name in study["sit_to_stand"]["files"]:
+        assert (DATA / "truth" / (Path(name).stem + ".csv")).is_file()
+    assert study["imu"]["accel_channels"] == ACCEL and study["imu"]["gyro_channels"] == GYRO
+
+
+def test_csv_mode_layout(tmp_path):
+    cfg = TwinConfig.small(imu_source="csv", imu_rate=256.0, point_rate=120.0, side="left",
+                           cluster_labels=("LT1", "LT2", "LT3", "LT4"), proximal_label="LGT",
+                           lateral_distal_label="LLFE", medial_distal_label="LMFE",
+                           accel_labels=("ax", "ay", "az"), gyro_labels=("gx", "gy", "gz"))
+    generate(tmp_path, cfg, progress=False)
+    study = tomllib.loads((tmp_path / "study.toml").read_text())
+    assert study["imu"]["source"] == "csv" and study["imu"]["csv_time_column"] == "time_s"
+    assert study["characterisation"]["files"] == [{"csv": "characterisation_imu.csv"}]
+    entry = study["sit_to_stand"]["files"][0]
+    assert set(entry) == {"c3d", "csv"}
+    trial = read_c3d(tmp_path / entry["c3d"])
+    assert trial.point_rate == 120.0 and trial.analogs.shape[1] == 0
+    assert trial.point_labels == ["LT1", "LT2", "LT3", "LT4"]
+    table = np.loadtxt(tmp_path / entry["csv"], delimiter=",", skiprows=1)
+    header = (tmp_path / entry["csv"]).read_text().splitlines()[0].split(",")
+    assert header == ["time_s", "ax", "ay", "az", "gx", "gy", "gz"]
+    np.testing.assert_allclose(np.diff(table[:, 0]), 1 / 256.0, atol=1e-8)
+    truth = np.loadtxt(tmp_path / "truth" / "sts_natural_1.csv", delimiter=",", skiprows=1)
+    assert truth.shape[0] == table.shape[0]
+    np.testing.assert_allclose(truth[:, 0], table[:, 0], atol=1e-8)
+
+
+# ----------------------------------------------------------------------------- realism
+
+def _rests(volts: np.ndarray, fs: float, block_s=0.5, min_s=2.0, tol_V=0.02):
+    """Static stretches as a user finds them: blocks whose smoothed signals barely move."""
+    k = int(0.05 * fs)
+    smooth = np.stack([np.convolve(v, np.ones(k) / k, mode="same") for v in volts.T], axis=1)
+    nb = int(block_s * fs)
+    nblk = volts.shape[0] // nb
+    blocks = smooth[:nblk * nb].reshape(nblk, nb, -1)
+    still = np.ptp(blocks, axis=1).max(axis=1) < tol_V
+    out, i = [], 0
+    while i < nblk:
+        if still[i]:
+            j = i
+            while j < nblk and still[j]:
+                j += 1
+            if (j - i) * block_s >= min_s:
+                out.append(slice((i + 1) * nb, (j - 1) * nb))   # trim one block each end
+            i = j
+        else:
+            i += 1
+    return out
+
+
+@pytest.fixture(scope="module")
+def characterisation():
+    trial = read_c3d(DATA / "characterisation.c3d")
+    assert trial.points.shape[1] == 0
+    acc, gyr = trial.analogs_of(ACCEL), trial.analogs_of(GYRO)
+    rests = _rests(np.hstack([acc, gyr]), trial.analog_rate)
+    return trial.analog_rate, acc, gyr, rests
+
+
+def _density(x: np.ndarray, fs: float, rests, band=(1.0, 10.0)):
+    psd = []
+    for r in rests:
+        f, p = welch(x[r], fs=fs, nperseg=500, axis=0)
+        psd.append(p[(f >= band[0]) & (f <= band[1])].mean(axis=0))
+    return np.sqrt(np.mean(psd, axis=0))
+
+
+def test_characterisation_accel_noise_density(characterisation):
+    fs, acc, gyr, rests = characterisation
+    assert len(rests) >= 9                     # six orientations + rests around three turns
+    means = np.array([acc[r].mean(axis=0) for r in rests])
+    sens_V_per_g = (means.max(axis=0) - means.min(axis=0)) / 2.0    # six-position
+    np.testing.assert_allclose(sens_V_per_g, 1.0, atol=0.05)        # ±4 % spread
+    dens_ug = _density(acc, fs, rests) / sens_V_per_g * 1e6
+    # Within ±20 % of the datasheet density (the 12-bit ADC adds ≈ 2 %, aliasing ≈ 2 %).
+    assert np.all(np.abs(dens_ug / ACCEL_DENSITY_UG - 1) < 0.2), dens_ug
+
+
+def test_characterisation_gyro_noise_density(characterisation):
+    fs, acc, gyr, rests = characterisation
+    sens = np.full(3, np.nan)
+    for a, b in zip(rests[:-1], rests[1:]):
+        # a hand turn returns to the same orientation: same accelerometer reading either side
+        if np.abs(acc[a].mean(0) - acc[b].mean(0)).max() > 0.03:
+            continue
+        bias = 0.5 * (gyr[a].mean(0) + gyr[b].mean(0))
+        area = (gyr[a.stop:b.start] - bias).sum(axis=0) / fs      # V·s
+        axis = int(np.argmax(np.abs(area)))
+        sens[axis] = abs(area[axis]) / (2 * np.pi)                 # V per rad/s, 360° turn
+    assert np.all(np.isfinite(sens)), "expected one 360° turn about each sensor axis"
+    sens_dps = sens * np.pi / 180                                   # V per °/s
+    np.testing.assert_allclose(sens_dps, 12.5e-3, rtol=0.11)       # ±10 % unit spread
+    dens = _density(gyr, fs, rests) / sens_dps
+    assert np.all(np.abs(dens / GYRO_DENSITY_DPS - 1) < 0.2), dens
+
+
+def _flat_runs_at_extreme(v: np.ndarray, min_run=5):
+    """Longest run of samples equal to the channel's max (or min) value."""
+    best = 0
+    for extreme in (v.max(), v.min()):
+        hit = np.isclose(v, extreme, atol=1e-6)
+        run = 0
+        for h in hit:
+            run = run + 1 if h else 0
+            best = max(best, run)
+    return best
+
+
+def test_fast_trial_gyro_clips_at_rail():
+    trial = read_c3d(DATA / "sts_fast_1.c3d")
+    gyr = trial.analogs_of(GYRO)
+    clipped = [c for c in range(3) if _flat_runs_at_extreme(gyr[:, c]) >= 5
+               and abs(np.abs(gyr[:, c] - 2.5).max() - 2.25) < 0.01]   # rails 2.5 ± 2.25 V
+    assert clipped, "no gyro channel of the fast trial sits at its rail"
+    truth = np.loadtxt(DATA / "truth" / "sts_fast_1.csv", delimiter=",", skiprows=1)
+    flagged = truth[:, 7].astype(bool)
+    at_rail = np.zeros(len(gyr), bool)
+    for c in range(3):
+        at_rail |= np.abs(np.abs(gyr[:, c] - 2.5) - 2.25) < 1e-3
+    np.testing.assert_array_equal(flagged, at_rail)
+
+
+def test_natural_trials_peak_omega_and_no_clipping():
+    study = tomllib.loads((DATA / "study.toml").read_text())
+    natural = [Path(f).stem for f in study["sit_to_stand"]["files"] if "natural" in f]
+    assert len(natural) >= 3
+    for name in natural:
+        truth = np.loadtxt(DATA / "truth" / f"{name}.csv", delimiter=",", skiprows=1)
+        peak = np.degrees(np.linalg.norm(truth[:, 1:4], axis=1).max())
+        assert 80.0 <= peak <= 150.0, (name, peak)
+        assert truth[:, 7].sum() == 0
+        gyr = read_c3d(DATA / f"{name}.c3d").analogs_of(GYRO)
+        assert np.abs(gyr - 2.5).max() < 2.2
+
+
+def test_cluster_distance_spread_matches_marker_noise():
+    # d = |p1 − p2| with independent noise N(0, diag(σ²)) on each marker gives
+    # var(d) ≈ 2 Σ_k σ_k² u_k² for the pair's unit direction u (σ = 0.1 mm, 0.15 mm on
+    # the depth axis y), i.e. a spread between 0.1·√2 and 0.15·√2 mm. Sampling error of
+    # a std from ≥ 2000 samples is ≈ 1/√(2N) < 2 %, so ±10 % is a tolerance that can fail.
+    study = tomllib.loads((DATA / "study.toml").read_text())
+    labels = study["segment"]["cluster"]
+    measured, expected = [], []
+    for f in study["sit_to_stand"]["files"]:
+        pts = read_c3d(DATA / f).markers(labels) * 1e3          # mm
+        for i in range(4):
+            for j in range(i + 1, 4):
+                d = pts[:, i] - pts[:, j]
+                ok = ~np.isnan(d).any(axis=1)
+                dist = np.linalg.norm(d[ok], axis=1)
+                u = d[ok] / dist[:, None]
+                measured.append(dist - dist.mean())
+                expected.append(2 * (u ** 2 @ MARKER_SD_MM ** 2))
+    measured = np.concatenate(measured)
+    expected = np.concatenate(expected)
+    ratio = measured.std() / np.sqrt(expected.mean())
+    assert abs(ratio - 1) < 0.1, ratio
+    assert 0.1 * np.sqrt(2) * 0.9 < measured.std() < 0.15 * np.sqrt(2) * 1.1
+
+
+def test_cluster_dropouts_about_two_percent():
+    study = tomllib.loads((DATA / "study.toml").read_text())
+    labels = study["segment"]["cluster"]
+    frac = [np.isnan(read_c3d(DATA / f).markers(labels)[..., 0]).mean()
+            for f in study["sit_to_stand"]["files"]]
+    assert 0.01 < np.mean(frac) < 0.04
+
+
+# ----------------------------------------------------------------------------- truth consistency
+
+def _load_truth(folder):
+    import json
+    return json.loads((folder / "truth" / "truth.json").read_text())
+
+
+def test_gyro_and_accel_match_truth_after_delay(small):
+    # Convert the volts with the true unit parameters, rotate by R_B_S, move the
+    # specific force to the COM with eq. 6, and compare with the truth at t − delay.
+    # Expected residual: gyro noise 0.05·√(π/2·40) ≈ 0.40 °/s rms (+ 0.03 ADC), so
+    # RMSE < 0.6 °/s; accel noise 110 µg·√(π/2·50) ≈ 0.010 m/s² (+ 0.004 ADC) plus the
+    # single pole's amplitude error on the few-Hz motion, so RMSE < 0.03 m/s².
+    out, _ = small
+    truth = _load_truth(out)
+    R_B_S = np.array(truth["R_B_S"])
+    acc_t, gyr_t = truth["accelerometer"], truth["gyroscope"]
+    trial = read_c3d(out / "sts_natural_1.c3d")
+    va, vg = trial.analogs_of(ACCEL), trial.analogs_of(GYRO)
+    f_S = np.linalg.solve(np.array(acc_t["matrix_V_per_m_s2"]), (va - acc_t["zero_V"]).T).T
+    w_S = np.linalg.solve(np.array(gyr_t["matrix_V_per_rad_s"]),
+                          (vg - gyr_t["zero_V"] - f_S @ np.array(gyr_t["g_sensitivity_V_per_m_s2"]).T).T).T
+    ref = np.loadtxt(out / "truth" / "sts_natural_1.csv", delimiter=",", skiprows=1)
+    t = trial.analog_time
+    np.testing.assert_allclose(ref[:, 0], t, atol=1e-9)
+    fs = trial.analog_rate
+
+    def at(x, delay):
+        return np.stack([np.interp(t - delay, t, c) for c in x.T], axis=1)
+
+    w_true = at(ref[:, 1:4], truth["delay_gyro_s"])
+    w_B = w_S @ R_B_S.T
+    inner = slice(50, -50)
+    rmse_w = np.degrees(np.sqrt(np.mean((w_B - w_true)[inner] ** 2)))
+    assert rmse_w < 0.6, rmse_w
+    # during the rise (|ω| > 20 °/s) a wrong delay sign (7.4 ms off) leaves ≥ 1 °/s more
+    moving = np.linalg.norm(w_true, axis=1) > np.radians(20)
+    w_wrong = at(ref[:, 1:4], truth["delay_gyro_s"] - 2 * truth["imu_clock_offset_s"])
+    rmse_move = np.degrees(np.sqrt(np.mean((w_B - w_true)[moving] ** 2)))
+    rmse_wrong = np.degrees(np.sqrt(np.mean((w_B - w_wrong)[moving] ** 2)))
+    assert rmse_move < 0.6 and rmse_wrong > rmse_move + 1.0, (rmse_move, rmse_wrong)
+    r = np.array(truth["lever_arm_B_true_m"])
+    w_a = at(ref[:, 1:4], truth["delay_accel_s"])
+    wd_a = np.gradient(w_a, 1 / fs, axis=0)
+    f_com = f_S @ R_B_S.T + np.cross(wd_a, r) + np.cross(w_a, np.cross(w_a, r))
+    rmse_f = np.sqrt(np.mean((f_com - at(ref[:, 4:7], truth["delay_accel_s"]))[inner] ** 2))
+    assert rmse_f < 0.03, rmse_f
+
+
+def test_pose_gravity_in_B_matches_markers(small):
+    # B from the anatomical markers by the contract's definition (written again here),
+    # gravity from the accelerometer through the true calibration and R_B_S: the two
+    # must agree within the noise (markers 0.1 mm over 0.4 m ≈ 0.015°, averaged; sway
+    # accelerations ≈ 0.01 m/s² ≈ 0.06°), so 0.2°.
+    out, _ = small
+    truth = _load_truth(out)
+    R_B_S = np.array(truth["R_B_S"])
+    acc_t = truth["accelerometer"]
+    up_G = -np.array(truth["gravity_G"]) / np.linalg.norm(truth["gravity_G"])
+    study = tomllib.loads((out / "study.toml").read_text())
+    seg = study["segment"]
+    for f in study["poses"]["files"]:
+        trial = read_c3d(out / f)
+        gt, lfe, mfe = (np.nanmean(trial.marker(seg[k]), axis=0)
+                        for k in ("proximal", "lateral_distal", "medial_distal"))
+        knee = (lfe + mfe) / 2
+        y = (gt - knee) / np.linalg.norm(gt - knee)
+        z = lfe - mfe
+        z = z - z.dot(y) * y
+        z /= np.linalg.norm(z)
+        R_G_B = np.column_stack([np.cross(y, z), y, z])
+        f_S = np.linalg.solve(np.array(acc_t["matrix_V_per_m_s2"]),
+                              trial.analogs_of(ACCEL).mean(axis=0) - acc_t["zero_V"])
+        f_G = R_G_B @ R_B_S @ f_S
+        angle = np.degrees(np.arccos(np.clip(f_G.dot(up_G) / np.linalg.norm(f_G), -1, 1)))
+        assert angle < 0.2, (f, angle)
+        assert abs(np.linalg.norm(f_S) - G) < 0.05
