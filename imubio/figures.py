@@ -107,12 +107,13 @@ def save(fig, name: str, folder: str | os.PathLike | None = None,
 
 
 def show(fig, name: str, folder: str | os.PathLike | None = None,
-         formats: tuple[str, ...] = ("png", "pdf")) -> list[Path]:
+         formats: tuple[str, ...] = ("png", "pdf")) -> None:
     """Save ``fig`` like :func:`save`, display it once in the notebook, then close it.
 
-    Outside a notebook this is :func:`save`. Returns the files written.
+    Outside a notebook this is :func:`save`. Returns nothing, so that a notebook cell
+    ending in ``show(...)`` prints no file paths (they differ between checkouts).
     """
-    written = save(fig, name, folder=folder, formats=formats, close=False)
+    save(fig, name, folder=folder, formats=formats, close=False)
     try:
         from IPython import get_ipython
         from IPython.display import display
@@ -121,4 +122,3 @@ def show(fig, name: str, folder: str | os.PathLike | None = None,
     if get_ipython is not None and get_ipython() is not None:
         display(fig)
     plt.close(fig)
-    return written

@@ -94,11 +94,13 @@ def sensor_specs(study: Study) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSe
 
 
 # ----------------------------------------------------------- 01 characterisation
-def characterise_sensor(study: Study, g: float = 9.81) -> calibration.SensorCalibration:
+def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt_robust"
+                        ) -> calibration.SensorCalibration:
     """Offsets, sensitivities and gyro axes from the static characterisation set (01).
 
     Several characterisation files are joined end to end; each must hold its own
-    rests and turns.
+    rests and turns. ``accel_method`` is passed to ``calibration.accel_six_position``
+    (``"paper"``, ``"six_position"`` or the default ``"tilt_robust"``).
     """
     parts = [load_imu(study, rec) for rec in study.characterisation]
     rates = {p.rate for p in parts}
@@ -109,7 +111,8 @@ def characterise_sensor(study: Study, g: float = 9.81) -> calibration.SensorCali
     gyr = np.concatenate([p.gyro_raw for p in parts])
     accel_spec, gyro_spec = sensor_specs(study)
     return calibration.characterise(acc, gyr, parts[0].rate, turn_angle_deg=study.turn_angle_deg,
-                                    g=g, accel_spec=accel_spec, gyro_spec=gyro_spec)
+                                    g=g, accel_method=accel_method, accel_spec=accel_spec,
+                                    gyro_spec=gyro_spec)
 
 
 # ------------------------------------------------------------ 02 five-pose calibration
@@ -221,3 +224,269 @@ def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
     }).set_index("pose")
     return SegmentCalibration(fit, table, reference_M, R_M_B, np.mean(p_M_com, axis=0),
                               f_S[use], up_B[use])
+
+
+# ------------------------------------------------------- 03 reference angular velocity
+@dataclass(frozen=True)
+class MarkerKinematics:
+    """Thigh kinematics of one trial from the marker cluster (03), at the point rate.
+
+    Attributes
+    ----------
+    name : str
+    time : ndarray, shape (N,) — optical clock [s]
+    rate : float — point rate [Hz]
+    cutoff_hz : float — low-pass cut-off applied to the marker coordinates [Hz]
+    R_G_B : ndarray, shape (N, 3, 3) — thigh orientation in the lab
+    q_G_B : ndarray, shape (N, 4) — the same as quaternions (w, x, y, z), sign-continuous
+    com_G : ndarray, shape (N, 3) — thigh COM in the lab [m]
+    omega_B : ndarray, shape (N, 3) — angular velocity of B, in B [rad/s]
+    f_com_B : ndarray, shape (N, 3) — specific force of the COM, in B [m/s²]
+    gaps : pandas.Series — fraction of missing samples per cluster marker, before filling
+    """
+
+    name: str
+    time: np.ndarray
+    rate: float
+    cutoff_hz: float
+    R_G_B: np.ndarray
+    q_G_B: np.ndarray
+    com_G: np.ndarray
+    omega_B: np.ndarray
+    f_com_B: np.ndarray
+    gaps: pd.Series
+
+
+def cluster_points(study: Study, recording: Recording) -> tuple[Trial, np.ndarray]:
+    """The trial and its cluster markers, shape (N, M, 3) [m], gaps filled up to max_gap_s."""
+    trial = load_markers(recording)
+    points = trial.markers(list(study.segment.cluster))
+    return trial, markers.fill_gaps(points, trial.point_rate, study.max_gap_s)
+
+
+def choose_marker_cutoff(study: Study, cutoffs: np.ndarray | None = None
+                         ) -> tuple[float, pd.DataFrame]:
+    """The marker low-pass cut-off: the study's, else Winter's residual analysis.
+
+    Residual analysis runs on every sit-to-stand trial's cluster coordinates; the median
+    of the per-trial choices is used. Returns the cut-off [Hz] and a table of the
+    residual curves (one column per trial, index = trial cut-off [Hz], values [mm]).
+    """
+    cutoffs = np.arange(1.0, 20.01, 0.5) if cutoffs is None else np.asarray(cutoffs, float)
+    curves, chosen = {}, []
+    for rec in study.sit_to_stand:
+        trial, pts = cluster_points(study, rec)
+        flat = pts.reshape(len(pts), -1)
+        flat = flat[:, np.isfinite(flat).all(axis=0)]  # columns with an unfilled gap sit out
+        if flat.shape[1] == 0:
+            continue
+        fc, res, pick = signals.residual_analysis(flat, trial.point_rate, cutoffs)
+        curves[rec.name] = res * 1e3
+        chosen.append(pick)
+    table = pd.DataFrame(curves, index=pd.Index(cutoffs, name="cut-off [Hz]"))
+    if study.marker_cutoff_hz is not None:
+        return study.marker_cutoff_hz, table
+    if not chosen:
+        raise DegenerateInputError("no sit-to-stand trial has a cluster marker without long gaps; "
+                                   "set filters.marker_cutoff_hz in the study file")
+    return float(np.median(chosen)), table
+
+
+def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCalibration,
+                      cutoff_hz: float, g: float = 9.81) -> MarkerKinematics:
+    """Thigh orientation, ω_B and COM specific force of one trial from the cluster (03).
+
+    Markers are gap-filled (up to ``max_gap_s``), low-pass filtered (zero-phase
+    Butterworth at ``cutoff_hz``), fitted to the cluster reference frame by frame, and
+    carried to the thigh frame by the link found in the static poses. ω_B follows from
+    the quaternions of R_G_B (the paper's quaternion derivative); the COM's specific
+    force from its trajectory, differentiated twice with gravity added.
+    """
+    trial, pts = cluster_points(study, recording)
+    gaps = pd.Series(markers.gap_fraction(trial.markers(list(study.segment.cluster))),
+                     index=list(study.segment.cluster), name=recording.name)
+    smooth = signals.lowpass_runs(pts, trial.point_rate, cutoff_hz)
+    fit = markers.fit_cluster(smooth, segment_cal.reference_M)
+    R_G_B = fit.R_G_M @ segment_cal.R_M_B
+    com_G = fit.p_G_M + fit.R_G_M @ segment_cal.p_M_com
+    q_G_B = rotations.quat_unwrap(rotations.quat_from_matrix(R_G_B))
+    omega_B = kinematics.angular_velocity(q_G_B, trial.point_rate, frame="body")
+    f_com_B = kinematics.specific_force_from_trajectory(com_G, R_G_B, trial.point_rate, g=g)
+    return MarkerKinematics(recording.name, trial.point_time, float(trial.point_rate),
+                            float(cutoff_hz), R_G_B, q_G_B, com_G, omega_B, f_com_B, gaps)
+
+
+# ------------------------------------------------------------ 04 sit-to-stand comparison
+@dataclass(frozen=True)
+class ImuKinematics:
+    """Thigh kinematics of one trial from the IMU (04), at the IMU rate, on the IMU clock.
+
+    Attributes
+    ----------
+    name : str
+    time : ndarray, shape (N,) — IMU clock [s]
+    rate : float — IMU rate [Hz]
+    omega_B : ndarray, shape (N, 3) — gyro angular velocity, rotated into B, low-passed [rad/s]
+    f_sensor_B : ndarray, shape (N, 3) — specific force at the sensor, in B [m/s²]
+    f_com_B : ndarray, shape (N, 3) — specific force at the thigh COM by eq. 6, in B [m/s²]
+    saturated : ndarray of bool, shape (N,) — a gyro or accelerometer channel at its rail
+    excluded : ndarray of bool, shape (N,) — saturated samples and their filter guard band
+    """
+
+    name: str
+    time: np.ndarray
+    rate: float
+    omega_B: np.ndarray
+    f_sensor_B: np.ndarray
+    f_com_B: np.ndarray
+    saturated: np.ndarray
+    excluded: np.ndarray
+
+
+def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.SensorCalibration,
+                   segment_cal: SegmentCalibration, cutoff_hz: float, lever_arm_B: np.ndarray
+                   ) -> ImuKinematics:
+    """Gyro ω_B and the COM's specific force from the IMU through eq. 6 (04).
+
+    Calibrated sensor outputs are rotated into B with R_B_S, low-pass filtered at the
+    markers' cut-off (so both systems see the same bandwidth), ω̇_B is differentiated
+    from the filtered ω_B, and eq. 6 carries the specific force from the sensor to the
+    COM along ``lever_arm_B`` (sensor → COM, in B).
+    """
+    imu = load_imu(study, recording)
+    accel_spec, gyro_spec = sensor_specs(study)
+    saturated = (sensor.saturation_mask(imu.gyro_raw, gyro_spec.rails).any(axis=1)
+                 | sensor.saturation_mask(imu.accel_raw, accel_spec.rails).any(axis=1))
+    guard = int(round(SATURATION_GUARD_S * imu.rate))
+    excluded = np.convolve(saturated, np.ones(2 * guard + 1), mode="same") > 0
+    f_S, omega_S = sensor_cal.apply(imu.accel_raw, imu.gyro_raw)
+    R_B_S = segment_cal.R_B_S
+    omega_B = signals.lowpass(omega_S @ R_B_S.T, imu.rate, cutoff_hz)
+    f_sensor_B = signals.lowpass(f_S @ R_B_S.T, imu.rate, cutoff_hz)
+    omega_dot_B = signals.derivative(omega_B, imu.rate)
+    f_com_B = kinematics.point_acceleration(f_sensor_B, omega_B, omega_dot_B, lever_arm_B)
+    return ImuKinematics(recording.name, imu.time, imu.rate, omega_B, f_sensor_B, f_com_B,
+                         saturated, excluded)
+
+
+def estimate_delay(marker_trials: list[MarkerKinematics], imu_trials: list[ImuKinematics],
+                   max_lag_s: float = 0.05) -> float:
+    """One delay of the gyro behind the markers over all trials [s] (04).
+
+    The delay is the clock offset between the systems plus the gyro's analog-filter
+    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out.
+    """
+    rates = {ik.rate for ik in imu_trials}
+    if len(rates) != 1:
+        raise StudyError(f"the sit-to-stand IMU recordings have different rates {sorted(rates)} Hz; "
+                         "one delay can only be estimated at one rate")
+    pairs = []
+    for mk, ik in zip(marker_trials, imu_trials):
+        x = signals.resample(mk.time, mk.omega_B, ik.time)
+        y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
+        pairs.append((x, y))
+    return signals.estimate_lag_multi(pairs, rates.pop(), max_lag_s=max_lag_s)
+
+
+@dataclass(frozen=True)
+class TrialComparison:
+    """IMU against markers for one trial, time-aligned on the IMU's samples (04).
+
+    Attributes
+    ----------
+    name : str
+    time : ndarray, shape (N,) — IMU sample times moved onto the optical clock [s]
+    omega_imu_B, omega_markers_B : ndarray, shape (N, 3) [rad/s]
+    f_imu_B, f_markers_B : ndarray, shape (N, 3) — COM specific force [m/s²]
+    used : ndarray of bool, shape (N,) — samples that enter the metrics
+    saturated : ndarray of bool, shape (N,)
+    """
+
+    name: str
+    time: np.ndarray
+    omega_imu_B: np.ndarray
+    omega_markers_B: np.ndarray
+    f_imu_B: np.ndarray
+    f_markers_B: np.ndarray
+    used: np.ndarray
+    saturated: np.ndarray
+
+    def metrics(self) -> pd.DataFrame:
+        """RMSE and Pearson r per axis: ω in °/s, specific force in m/s²."""
+        rows = []
+        for quantity, a, b, scale, unit in (
+                ("omega_B", self.omega_imu_B, self.omega_markers_B, np.degrees(1.0), "deg/s"),
+                ("f_com_B", self.f_imu_B, self.f_markers_B, 1.0, "m/s^2")):
+            a, b = a[self.used] * scale, b[self.used] * scale
+            for k, axis in enumerate("xyz"):
+                rows.append({"trial": self.name, "quantity": quantity, "axis": axis, "unit": unit,
+                             "rmse": float(metrics.rmse(a[:, k], b[:, k])),
+                             "r": float(metrics.pearson_r(a[:, k], b[:, k])),
+                             "n": int(np.isfinite(a[:, k] - b[:, k]).sum())})
+        return pd.DataFrame(rows)
+
+
+def compare_trial(mk: MarkerKinematics, ik: ImuKinematics, delay_gyro_s: float,
+                  delay_accel_s: float) -> TrialComparison:
+    """Put the marker kinematics on the IMU's samples, each sensor with its own delay."""
+    omega_m = signals.resample(mk.time, mk.omega_B, ik.time - delay_gyro_s)
+    f_m = signals.resample(mk.time, mk.f_com_B, ik.time - delay_accel_s)
+    edge = int(round(EDGE_S * ik.rate))
+    inner = np.zeros(len(ik.time), bool)
+    inner[edge:len(ik.time) - edge] = True
+    used = (inner & ~ik.excluded & np.isfinite(omega_m).all(1) & np.isfinite(f_m).all(1)
+            & np.isfinite(ik.omega_B).all(1))
+    return TrialComparison(ik.name, ik.time - delay_gyro_s, ik.omega_B, omega_m, ik.f_com_B, f_m,
+                           used, ik.saturated)
+
+
+def lever_arm(study: Study, sensor_cal: calibration.SensorCalibration,
+              segment_cal: SegmentCalibration, cutoff_hz: float,
+              marker_trials: list[MarkerKinematics]) -> tuple[np.ndarray, str]:
+    """The lever arm sensor → COM in B [m]: the study's measured one, else fitted by eq. 6.
+
+    Without a measured lever arm, eq. 6 is solved for it by least squares over the
+    natural sit-to-stand trials: the markers' COM specific force against the IMU's
+    sensor specific force and angular velocity (delay not yet known; it is small
+    against the lever arm's effect). Returns the lever arm and a note of its source.
+    """
+    if study.imu.lever_arm_B is not None:
+        return np.asarray(study.imu.lever_arm_B, float), "measured, from the study file"
+    blocks = []
+    zero = np.zeros(3)
+    for rec, mk in zip(study.sit_to_stand, marker_trials):
+        ik = imu_kinematics(study, rec, sensor_cal, segment_cal, cutoff_hz, zero)
+        keep = ~ik.excluded
+        f_P = signals.resample(mk.time, mk.f_com_B, ik.time)[keep]
+        omega_dot = signals.derivative(ik.omega_B, ik.rate)[keep]
+        blocks.append((f_P, ik.f_sensor_B[keep], ik.omega_B[keep], omega_dot))
+    stacked = [np.concatenate(parts) for parts in zip(*blocks)]
+    return kinematics.lever_arm_fit(*stacked), "fitted by eq. 6 (none measured in the study)"
+
+
+def system_delays(study: Study, marker_trials: list[MarkerKinematics],
+                  imu_trials: list[ImuKinematics]) -> tuple[float, float]:
+    """Delays of the gyro and of the accelerometer behind the markers [s] (04).
+
+    The gyro's is estimated from the data (:func:`estimate_delay`); the accelerometer's
+    differs from it only by the two output filters' datasheet lags, 1/(2π f₋₃dB) each.
+    """
+    delay_gyro = estimate_delay(marker_trials, imu_trials)
+    accel_spec, gyro_spec = sensor_specs(study)
+    return delay_gyro, delay_gyro - sensor.filter_lag_s(gyro_spec) + sensor.filter_lag_s(accel_spec)
+
+
+def pooled_metrics(comparisons: list[TrialComparison]) -> pd.DataFrame:
+    """RMSE and Pearson r over every trial and all three axes together.
+
+    ω in °/s, specific force in m/s². This is the figure the goals are stated for.
+    """
+    rows = {}
+    for quantity, scale, unit in (("omega_B", np.degrees(1.0), "deg/s"), ("f_com_B", 1.0, "m/s^2")):
+        a = np.concatenate([getattr(c, "omega_imu_B" if quantity == "omega_B" else "f_imu_B")[c.used]
+                            for c in comparisons]).ravel() * scale
+        b = np.concatenate([getattr(c, "omega_markers_B" if quantity == "omega_B" else "f_markers_B")[c.used]
+                            for c in comparisons]).ravel() * scale
+        rows[quantity] = {"unit": unit, "rmse": float(metrics.rmse(a, b)),
+                          "r": float(metrics.pearson_r(a, b)), "n": int(np.isfinite(a - b).sum())}
+    return pd.DataFrame(rows).T.astype({"rmse": float, "r": float, "n": int})

@@ -9,8 +9,8 @@ file, and the ground truth in open formats. :func:`generate` writes them all;
 How a recording is made
 -----------------------
 1. Motion. Each recording is a smooth analytic function of time: the thigh's pose
-   (``R_W_A``, hip joint centre) from minimum-jerk hip trajectories through a planar
-   ankle-knee-hip chain with the foot on the floor, small out-of-plane abduction and
+   (``R_W_A``, hip joint centre) from minimum-jerk shank and thigh angle profiles of a
+   planar ankle-knee-hip chain with the foot on the floor, small out-of-plane abduction and
    axial rotation, and a few-tenths-of-a-degree postural sway; or, for the
    characterisation set, the sensor's own pose on a slightly tilted table.
    ``W`` is the true world frame (z exactly up, gravity ``(0, 0, -g)``); the
@@ -895,7 +895,7 @@ def _study_toml(config, geo, tape, names):
         f"files = {_toml_list(entry(n) for n in names['sts'])}",
         "",
         "[filters]",
-        "marker_cutoff_hz = 6.0",
+        "# marker_cutoff_hz = 6.0   # leave out: the notebooks choose it by residual analysis",
         "max_gap_s = 0.1",
     ]
     return "\n".join(lines) + "\n"
@@ -1209,7 +1209,7 @@ the thigh COM's forward and upward displacement, with the phases of `{recs[[r.ki
 | subject | male, {config.subject_height_m} m, {config.subject_mass_kg:g} kg, right thigh | the paper (subject DK) |
 | thigh / shank length | {0.4222 * config.subject_height_m / 1.741:.4f} m / {0.4340 * config.subject_height_m / 1.741:.4f} m | de Leva (1996) male, scaled from 1.741 m stature |
 | thigh frame B, COM | B from GT, LFE, MFE; COM = GT + {config.com_fraction}·(K − GT) | ISB (Wu et al. 2002) axes as in the study's marker definition; de Leva (1996) fraction |
-| sit-to-stand kinematics | minimum-jerk hip trajectory (forward from onset over 0.8 of the rise, upward from seat-off), planar ankle–knee–hip chain with the foot on the floor, out-of-plane abduction 1–8° and axial rotation 1–10° | smooth multi-joint model (DESIGN.md) |
+| sit-to-stand kinematics | minimum-jerk shank and thigh angle profiles driving a planar ankle–knee–hip chain with the foot on the floor (shank leans 10° forward during flexion momentum; thigh extends from ≈ 92° to ≈ 3° from vertical between seat-off and standing, over 0.72 of the rise, 0.7 in the fast trial); out-of-plane abduction 1–8° and axial rotation 1–10°; postural sway ≈ 0.25° and 1.5 mm | smooth multi-joint model (DESIGN.md) |
 | rise times | natural {", ".join(f"{x:g}" for x in config.natural_rise_s)} s, fast {", ".join(f"{x:g}" for x in config.fast_rise_s)} s | DESIGN.md (natural 1.5–2.2 s, fast ≈ 0.9 s) |
 | point rate, IMU rate | {config.point_rate:g} Hz, {config.imu_rate:g} Hz | the paper (IMU 500 Hz); Optotrak typical 100 Hz |
 | marker noise | σ = {config.marker_noise_m * 1e3:g} mm per axis, {config.marker_noise_depth_m * 1e3:g} mm along lab axis {"xyz"[config.depth_axis]} (camera depth), white | Optotrak 3020 RMS accuracy (NDI) |

@@ -34,6 +34,7 @@ import subprocess
 import sys
 import time
 import urllib.error
+import urllib.parse
 import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
@@ -307,12 +308,16 @@ _OVERFLOW_JS = """() => {
   return extra;
 }"""
 
-_SHUTDOWN_KERNELS_JS = """async () => {
+_SHUTDOWN_KERNELS_JS = """async (base) => {
   const m = document.cookie.match(/(?:^|; )_xsrf=([^;]*)/);
   const headers = m ? {'X-XSRFToken': decodeURIComponent(m[1])} : {};
-  const sessions = await (await fetch('api/sessions')).json();
-  for (const s of sessions) await fetch('api/sessions/' + s.id, {method: 'DELETE', headers});
-  return sessions.length;
+  const sessions = await (await fetch(base + 'api/sessions')).json();
+  let done = 0;
+  for (const s of sessions) {
+    const r = await fetch(base + 'api/sessions/' + s.id, {method: 'DELETE', headers});
+    if (r.ok) done += 1;
+  }
+  return [sessions.length, done];
 }"""
 
 
@@ -352,20 +357,23 @@ def _wait_open(page, notebook: Path) -> None:
 
 def _run_all_from_menu(page) -> None:
     page.evaluate(_WATCH_JS)
-    page.locator(".lm-MenuBar-item", has=page.locator(".lm-MenuBar-itemLabel", has_text=re.compile(r"^Run$"))).click()
-    page.locator(".lm-Menu .lm-Menu-item", has=page.locator(".lm-Menu-itemLabel", has_text=re.compile(r"^Run All Cells$"))).click()
+    run_label = page.locator(".lm-MenuBar-itemLabel", has_text=re.compile(r"^Run$"))
+    page.locator(".lm-MenuBar-item", has=run_label).click()
+    all_label = page.locator(".lm-Menu-itemLabel", has_text=re.compile(r"^Run All Cells$"))
+    page.locator(".lm-Menu .lm-Menu-item", has=all_label).click()
 
 
 # ----------------------------------------------------------------------------- tests
 
 
 @pytest.mark.parametrize("notebook", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs_in_jupyterlab(lab, browser, notebook):
+def test_notebook_runs_in_jupyterlab(browser, lab, notebook):
     context = browser.new_context(viewport=VIEWPORT)
     page = context.new_page()
     page.set_default_timeout(OPEN_TIMEOUT_S * 1000)
     try:
-        page.goto(f"{lab.url}lab/tree/{notebook.name}?reset", wait_until="domcontentloaded")
+        url = f"{lab.url}lab/tree/{urllib.parse.quote(notebook.name)}?reset"  # fresh workspace
+        page.goto(url, wait_until="domcontentloaded")
         page.wait_for_selector(_PANEL)
         _wait_open(page, notebook)
 
@@ -414,7 +422,7 @@ def test_notebook_runs_in_jupyterlab(lab, browser, notebook):
             print(f"screenshot: {shot}")
         finally:
             try:
-                page.evaluate(_SHUTDOWN_KERNELS_JS)
+                page.evaluate(_SHUTDOWN_KERNELS_JS, lab.url)  # free the CPU for the next one
             except Exception:
                 pass  # the server's shutdown stops any kernel left
             context.close()

@@ -1,0 +1,139 @@
+"""Validation against the digital twin's ground truth (``data/truth/``).
+
+Only the notebooks' cells marked as validation, and the tests, call this module:
+it reads what a lab never has (the true sensor parameters, ``R_B_S``, the true ω).
+Each function turns an estimate and the truth into an error with units, stated in
+the same frame as the estimate:
+
+* The library defines the sensor frame S by the accelerometer (x along its x axis,
+  y in its x–y plane), while the twin states its truth in the housing frame. The
+  truth is carried into the accelerometer-defined frame before comparing, so that
+  the chip-mounting misalignment of the twin's accelerometer is not counted as an
+  error of the estimate.
+
+The goals are the DESIGN's table; they are module constants so notebooks and tests
+assert the same numbers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from imubio import calibration, rotations, signals
+from imubio.sensor import STANDARD_GRAVITY
+
+#: The accuracy each notebook must show on the twin (DESIGN.md, "Goals").
+GOALS = {
+    "accel_offset_mg": 1.0,
+    "accel_sensitivity_pct": 0.1,
+    "gyro_bias_dps": 0.05,
+    "gyro_sensitivity_pct": 0.3,
+    "gyro_misalignment_deg": 0.2,
+    "R_B_S_error_deg": 0.4,
+    "marker_omega_rmse_dps": 1.0,
+    "gyro_omega_rmse_dps": 1.0,
+    "gyro_omega_r": 0.999,
+    "com_force_rmse_mps2": 0.10,
+    "com_force_r": 0.995,
+    "delay_error_ms": 1.0,
+}
+
+
+def accel_defined_frame(K: np.ndarray) -> np.ndarray:
+    """``R_X_A``: the accelerometer-defined frame A expressed in the frame X of ``K``.
+
+    Parameters
+    ----------
+    K : ndarray, shape (3, 3)
+        Accelerometer sensitivity matrix mapping specific force in X to volts [V/(m/s²)];
+        row k is channel k's sensitive axis times its sensitivity.
+
+    Returns
+    -------
+    ndarray, shape (3, 3)
+        Columns: A's x (along row 0), y (row 1 made perpendicular), z = x × y, in X.
+
+    Examples
+    --------
+    >>> accel_defined_frame(2.0 * np.eye(3)).round(3).tolist()
+    [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """
+    K = np.asarray(K, float)
+    x = K[0] / np.linalg.norm(K[0])
+    y = K[1] - (K[1] @ x) * x
+    y /= np.linalg.norm(y)
+    return np.column_stack([x, y, np.cross(x, y)])
+
+
+def _unit_rows(K: np.ndarray) -> np.ndarray:
+    return K / np.linalg.norm(K, axis=1, keepdims=True)
+
+
+def characterisation_errors(cal: calibration.SensorCalibration, truth: dict) -> pd.DataFrame:
+    """Per-axis errors of a sensor characterisation against the twin's true parameters.
+
+    Returns a table indexed by axis with: accelerometer offset [mg] and sensitivity
+    [%], gyro bias [°/s], sensitivity [%] and axis misalignment relative to the
+    accelerometer axis [°] (the error of the small rotation a_k × g_k between each
+    accelerometer axis and its gyro axis, both sides in the accelerometer frame).
+    """
+    acc_t, gyr_t = truth["accelerometer"], truth["gyroscope"]
+    K_a = np.array(acc_t["matrix_V_per_m_s2"])
+    K_g = np.array(gyr_t["matrix_V_per_rad_s"])
+    s_a, s_g = np.linalg.norm(K_a, axis=1), np.linalg.norm(K_g, axis=1)
+    R_X_A = accel_defined_frame(K_a)
+    a_true = _unit_rows(K_a) @ R_X_A
+    g_true = _unit_rows(K_g) @ R_X_A
+    m_true = np.cross(a_true, g_true)
+    m_est = np.cross(cal.accel.axes_S, cal.gyro.axes_S)
+    return pd.DataFrame({
+        "accel_offset_mg": np.abs(cal.accel.zero_V - acc_t["zero_V"]) / s_a / STANDARD_GRAVITY * 1e3,
+        "accel_sensitivity_pct": np.abs(cal.accel.sensitivity / s_a - 1) * 100,
+        "gyro_bias_dps": np.degrees(np.abs(cal.gyro.bias_V - gyr_t["zero_V"]) / s_g),
+        "gyro_sensitivity_pct": np.abs(cal.gyro.sensitivity / s_g - 1) * 100,
+        "gyro_misalignment_deg": np.degrees(np.linalg.norm(m_est - m_true, axis=1)),
+    }, index=pd.Index(list("xyz"), name="axis"))
+
+
+def rotation_error_deg(R_B_S_est: np.ndarray, truth: dict) -> float:
+    """Angle of ``R_est⁻¹ R_true`` [°], with the truth in the accelerometer-defined frame."""
+    R_X_A = accel_defined_frame(np.array(truth["accelerometer"]["matrix_V_per_m_s2"]))
+    R_B_A_true = np.array(truth["R_B_S"]) @ R_X_A
+    return float(np.degrees(rotations.rotation_angle(R_B_S_est.T @ R_B_A_true)))
+
+
+def truth_series(path) -> pd.DataFrame:
+    """The twin's true ω_B [rad/s] and COM specific force [m/s²] of one trial (CSV)."""
+    return pd.read_csv(path)
+
+
+def true_omega_at(series: pd.DataFrame, time: np.ndarray) -> np.ndarray:
+    """True ω_B at the given optical-clock times, shape (N, 3) [rad/s]."""
+    cols = ["omega_B_x", "omega_B_y", "omega_B_z"]
+    return signals.resample(series["time_s"].to_numpy(), series[cols].to_numpy(), time)
+
+
+def true_force_at(series: pd.DataFrame, time: np.ndarray) -> np.ndarray:
+    """True COM specific force in B at the given optical-clock times, (N, 3) [m/s²]."""
+    cols = ["f_com_B_x", "f_com_B_y", "f_com_B_z"]
+    return signals.resample(series["time_s"].to_numpy(), series[cols].to_numpy(), time)
+
+
+def check_goals(measured: dict[str, float]) -> pd.DataFrame:
+    """Table of measured figures against the goals, with a pass column.
+
+    ``r`` goals are minima, every other goal a maximum.
+
+    Examples
+    --------
+    >>> check_goals({"gyro_omega_r": 0.9995, "delay_error_ms": 0.3})["pass"].tolist()
+    [True, True]
+    """
+    rows = []
+    for key, value in measured.items():
+        goal = GOALS[key]
+        ok = value >= goal if key.endswith("_r") else value <= goal
+        rows.append({"figure of merit": key, "measured": value, "goal": goal,
+                     "kind": "min" if key.endswith("_r") else "max", "pass": bool(ok)})
+    return pd.DataFrame(rows).set_index("figure of merit")
