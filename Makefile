@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: reproduce test lab bench clean-venv
+.PHONY: reproduce test test-browser lab bench clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,6 +18,10 @@ reproduce: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
+
+# JupyterLab in headless Chromium: opens each notebook, Run All, checks figures and errors.
+test-browser: $(STAMP)
+	IMUBIO_BROWSER=1 $(BIN)/python -m pytest tests/browser -v -p no:cacheprovider
 
 lab: $(STAMP)
 	$(BIN)/jupyter lab notebooks/
