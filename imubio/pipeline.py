@@ -166,7 +166,7 @@ def pose_measurements(study: Study, sensor_cal: calibration.SensorCalibration,
         imu = load_imu(study, rec)
         trial = load_markers(rec)
         rests = calibration.find_rests(imu.accel_raw, imu.gyro_raw, imu.rate) \
-            if len(imu.time) > 2 * imu.rate else []
+            if len(imu.time) >= 2 * imu.rate else []
         if not rests:
             raise DegenerateInputError(
                 f"pose {rec.name!r}: the IMU shows no still stretch of at least 1 s; each "
