@@ -4,7 +4,8 @@ Each notebook is executed in a fresh kernel from its own folder (so the order is
 always restart-and-run-all), its outputs are stored back into the ``.ipynb`` (so
 nbval has the reference to compare against), and its figures land in ``figures/``.
 No timings or other varying metadata are written, so on an unchanged checkout a
-rerun leaves ``git status`` clean. Progress goes to stderr, one line a notebook.
+rerun leaves ``git status`` clean. Progress goes to stderr, one line a notebook
+(with its run time; timings never enter the notebooks).
 
 The study the notebooks read is ``$IMUBIO_STUDY`` (default ``data/study.toml``).
 Running the suite on your own study rewrites the notebooks' stored outputs with your
@@ -15,6 +16,8 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
+import time
 from pathlib import Path
 
 from imubio.errors import ImubioError
@@ -45,13 +48,22 @@ def execute_notebook(path: Path, timeout_s: int = 900) -> None:
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
 
+    from jupyter_client.manager import KernelManager
+
     nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=timeout_s, kernel_name=KERNEL, record_timing=False,
-                            resources={"metadata": {"path": str(path.parent)}})
-    try:
-        client.execute()
-    except CellExecutionError as err:
-        raise ImubioError(f"{path.name} failed:\n{err}") from None
+    with tempfile.TemporaryDirectory(prefix="imubio-kernel-") as sockets:
+        # Local IPC sockets in a private folder: nothing listens on the network.
+        km = KernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
+        client = NotebookClient(nb, km=km, timeout=timeout_s, kernel_name=KERNEL,
+                                record_timing=False,
+                                resources={"metadata": {"path": str(path.parent)}})
+        try:
+            client.execute()
+        except CellExecutionError as err:
+            raise ImubioError(f"{path.name} failed:\n{err}") from None
+        finally:
+            if km.has_kernel:  # the client does not stop a kernel it was handed
+                km.shutdown_kernel(now=False)
     # Keep only what JupyterLab needs to start the kernel; nothing machine-specific.
     nb.metadata = {
         "kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",
@@ -68,7 +80,9 @@ def reproduce(folder: str | os.PathLike | None = None) -> None:
     """Execute every notebook of the suite in order, in place, with progress on stderr."""
     paths = notebook_paths(folder)
     for i, path in enumerate(paths, 1):
-        print(f"[{i}/{len(paths)}] running {path.name} ...", file=sys.stderr, flush=True)
+        print(f"[{i}/{len(paths)}] running {path.name} ...", end="", file=sys.stderr, flush=True)
+        start = time.perf_counter()
         execute_notebook(path)
+        print(f" done in {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     print(f"done: {len(paths)} notebooks executed; figures in "
           f"{os.environ.get('IMUBIO_FIGURES') or PROJECT_ROOT / 'figures'}", file=sys.stderr)
