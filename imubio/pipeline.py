@@ -342,6 +342,13 @@ class ImuKinematics:
     saturated: np.ndarray
     excluded: np.ndarray
 
+    def with_lever_arm(self, lever_arm_B: np.ndarray) -> "ImuKinematics":
+        """The same trial with ``f_com_B`` carried by eq. 6 along another lever arm [m, in B]."""
+        omega_dot_B = signals.derivative(self.omega_B, self.rate)
+        f_com_B = kinematics.point_acceleration(self.f_sensor_B, self.omega_B, omega_dot_B,
+                                                np.asarray(lever_arm_B, float))
+        return replace(self, f_com_B=f_com_B)
+
 
 def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.SensorCalibration,
                    segment_cal: SegmentCalibration, cutoff_hz: float, lever_arm_B: np.ndarray
@@ -363,10 +370,9 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.S
     R_B_S = segment_cal.R_B_S
     omega_B = signals.lowpass(omega_S @ R_B_S.T, imu.rate, cutoff_hz)
     f_sensor_B = signals.lowpass(f_S @ R_B_S.T, imu.rate, cutoff_hz)
-    omega_dot_B = signals.derivative(omega_B, imu.rate)
-    f_com_B = kinematics.point_acceleration(f_sensor_B, omega_B, omega_dot_B, lever_arm_B)
-    return ImuKinematics(recording.name, imu.time, imu.rate, omega_B, f_sensor_B, f_com_B,
-                         saturated, excluded)
+    at_sensor = ImuKinematics(recording.name, imu.time, imu.rate, omega_B, f_sensor_B, f_sensor_B,
+                              saturated, excluded)
+    return at_sensor.with_lever_arm(lever_arm_B)
 
 
 def estimate_delay(marker_trials: list[MarkerKinematics], imu_trials: list[ImuKinematics],
@@ -440,24 +446,22 @@ def compare_trial(mk: MarkerKinematics, ik: ImuKinematics, delay_gyro_s: float,
                            used, ik.saturated)
 
 
-def lever_arm(study: Study, sensor_cal: calibration.SensorCalibration,
-              segment_cal: SegmentCalibration, cutoff_hz: float,
-              marker_trials: list[MarkerKinematics]) -> tuple[np.ndarray, str]:
+def lever_arm(study: Study, marker_trials: list[MarkerKinematics], imu_trials: list[ImuKinematics],
+              delay_accel_s: float) -> tuple[np.ndarray, str]:
     """The lever arm sensor → COM in B [m]: the study's measured one, else fitted by eq. 6.
 
-    Without a measured lever arm, eq. 6 is solved for it by least squares over the
-    natural sit-to-stand trials: the markers' COM specific force against the IMU's
-    sensor specific force and angular velocity (delay not yet known; it is small
-    against the lever arm's effect). Returns the lever arm and a note of its source.
+    Without a measured lever arm, eq. 6 is solved for it by least squares over every
+    trial: the markers' COM specific force, put on the IMU's samples with the
+    accelerometer's delay, against the IMU's sensor specific force, ω_B and ω̇_B
+    (``imu_trials`` may have been computed with any lever arm; only their sensor-point
+    quantities are used). Returns the lever arm and a note of its source.
     """
     if study.imu.lever_arm_B is not None:
         return np.asarray(study.imu.lever_arm_B, float), "measured, from the study file"
     blocks = []
-    zero = np.zeros(3)
-    for rec, mk in zip(study.sit_to_stand, marker_trials):
-        ik = imu_kinematics(study, rec, sensor_cal, segment_cal, cutoff_hz, zero)
+    for mk, ik in zip(marker_trials, imu_trials):
         keep = ~ik.excluded
-        f_P = signals.resample(mk.time, mk.f_com_B, ik.time)[keep]
+        f_P = signals.resample(mk.time, mk.f_com_B, ik.time - delay_accel_s)[keep]
         omega_dot = signals.derivative(ik.omega_B, ik.rate)[keep]
         blocks.append((f_P, ik.f_sensor_B[keep], ik.omega_B[keep], omega_dot))
     stacked = [np.concatenate(parts) for parts in zip(*blocks)]

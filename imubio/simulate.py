@@ -165,11 +165,12 @@ class TwinConfig:
         """A reduced study that generates in a few seconds (tests, examples).
 
         Three poses, one natural and one fast trial, short rests, no figure or README;
-        any field may be overridden.
+        any field may be overridden. Rests stay ≥ 2 s so that the characterisation still
+        finds every rest (it trims their ends and needs ≥ 1 s of stillness).
         """
         base = dict(n_poses=3, pose_duration_s=2.0, natural_rise_s=(1.8,), fast_rise_s=(0.9,),
                     quiet_sit_s=2.0, quiet_stand_s=2.0, char_rest_s=2.0, turn_s=5.0,
-                    turn_rest_s=1.0, figure=False, readme=False)
+                    turn_rest_s=2.0, figure=False, readme=False)
         base.update(overrides)
         return cls(**base)
 
