@@ -265,6 +265,107 @@ def fit_rotation(
 # --------------------------------------------------------------------------------------
 # static stretches
 # --------------------------------------------------------------------------------------
+
+
+def fit_rotation_and_vertical(
+    v_S: np.ndarray,
+    R_G_B: np.ndarray,
+    weights: np.ndarray | None = None,
+    *,
+    max_iter: int = 500,
+    tol: float = 1e-12,
+) -> tuple[RotationFit, np.ndarray]:
+    """Eq. 1–5 with the lab's true vertical estimated too (an extension of the paper).
+
+    The paper takes gravity in the body frame as ``R_G_Bᵀ ẑ``: exact only when the
+    optical frame's z axis is truly vertical. A lab frame tilted by a fraction of a
+    degree rotates every pose's reference direction alike, leaves no residual, and goes
+    straight into R. Here the up direction ``up_G`` (2 unknowns) is fitted with R
+    (3 unknowns) so that ``R v_S[i] ∥ R_G_B[i]ᵀ up_G`` for every pose, by alternating
+    least squares: R by eq. 1–5 for the current ``up_G``, then ``up_G`` as the normalised
+    mean of ``R_G_B[i] R a_i``; each step lowers the same cost, so it converges. It needs
+    at least three poses whose thigh orientations differ by more than a turn about the
+    vertical (a turn about the vertical alone leaves the tilt unseen).
+
+    Parameters
+    ----------
+    v_S : array_like, shape (n, 3)
+        Vectors in S pointing up in each pose (mean specific force at rest) [any unit].
+    R_G_B : array_like, shape (n, 3, 3)
+        Segment orientation in the lab, per pose (from the markers).
+    weights : array_like, shape (n,), optional
+        As :func:`fit_rotation`.
+    max_iter, tol : int, float
+        Iteration limit, and the change of ``up_G`` below which it stops.
+
+    Returns
+    -------
+    fit : RotationFit
+        As :func:`fit_rotation`, against the references ``R_G_B[i]ᵀ up_G``; its
+        covariance is that of R in the joint problem (the uncertainty of ``up_G``
+        propagated), with σ² from the residuals on 2n − 5 degrees of freedom.
+    up_G : ndarray, shape (3,)
+        The estimated true vertical in G (unit).
+
+    Raises
+    ------
+    DegenerateInputError
+        Fewer than 3 poses, shapes that do not match, or NaN.
+
+    Examples
+    --------
+    >>> from scipy.spatial.transform import Rotation
+    >>> rng = np.random.default_rng(3)
+    >>> R_B_S = Rotation.from_euler("zyx", [30, -50, 110], degrees=True).as_matrix()
+    >>> up_G = Rotation.from_euler("x", 0.3, degrees=True).apply([0, 0, 1.0])
+    >>> R_G_B = Rotation.random(5, random_state=rng).as_matrix()
+    >>> v_S = np.einsum("ji,nkj,k->ni", R_B_S, R_G_B, up_G)  # R_B_Sᵀ R_G_Bᵀ up_G
+    >>> fit, up = fit_rotation_and_vertical(v_S, R_G_B)
+    >>> bool(np.allclose(fit.R, R_B_S, atol=1e-8)), bool(np.allclose(up, up_G, atol=1e-8))
+    (True, True)
+    """
+    a = np.asarray(v_S, dtype=float)
+    R_G_B = np.asarray(R_G_B, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or R_G_B.shape != (a.shape[0], 3, 3):
+        raise DegenerateInputError(
+            f"v_S has shape {a.shape} and R_G_B {R_G_B.shape}; expected (n, 3) and (n, 3, 3)")
+    if a.shape[0] < 3:
+        raise DegenerateInputError(
+            f"{a.shape[0]} pose(s) given; estimating the lab vertical with R needs at least 3 "
+            "(5 unknowns from 2 per pose). Use fit_rotation, which takes G's z as vertical.")
+    if not (np.isfinite(a).all() and np.isfinite(R_G_B).all()):
+        raise DegenerateInputError("v_S or R_G_B has NaN or infinite values; drop those poses")
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    up = np.array([0.0, 0.0, 1.0])
+    for _ in range(max_iter):
+        fit = fit_rotation(a, np.einsum("nji,j->ni", R_G_B, up), weights)
+        new = np.einsum("nij,nj->i", R_G_B, a @ fit.R.T)
+        new /= np.linalg.norm(new)
+        done = np.linalg.norm(new - up) < tol
+        up = new
+        if done:
+            break
+    fit = fit_rotation(a, np.einsum("nji,j->ni", R_G_B, up), weights)
+    # Covariance of the joint problem: residual r_i = R a_i − R_G_Bᵢᵀ up, linearised in the
+    # small rotation δθ of R (in B) and the tilt δφ of up in its tangent plane (basis E);
+    # the 3×3 block of σ² (Σ w Jᵀ P J)⁻¹, with σ² on 2n − 5 degrees of freedom.
+    n = a.shape[0]
+    c = a @ fit.R.T
+    E = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]
+    skew = np.zeros((n, 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -c[:, 2], c[:, 1], -c[:, 0]
+    skew -= skew.transpose(0, 2, 1)
+    J = np.concatenate([-skew, -np.einsum("nji,jk->nik", R_G_B, E)], axis=2)  # (n, 3, 5)
+    P = np.eye(3) - np.einsum("ni,nj->nij", c, c)
+    info = np.einsum("n,nki,nkl,nlj->ij", fit.weights, J, P, J)
+    sigma2 = float(np.sum(fit.weights * fit.residuals ** 2) / max(2 * n - 5, 1))
+    covariance = sigma2 * np.linalg.inv(info)[:3, :3]
+    fit = RotationFit(R=fit.R, residuals=fit.residuals, covariance=covariance,
+                      sigma=float(np.sqrt(sigma2)),
+                      predicted_error_deg=float(np.degrees(np.sqrt(np.trace(covariance)))),
+                      condition=fit.condition, weights=fit.weights)
+    return fit, up
+
 def _check_recording(acc_V, gyro_V, fs):
     acc = np.asarray(acc_V, dtype=float)
     gyr = np.asarray(gyro_V, dtype=float)

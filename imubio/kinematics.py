@@ -317,7 +317,7 @@ def point_acceleration(
 
 
 def specific_force_from_trajectory(
-    p_G: ArrayLike, R_G_B: ArrayLike, fs: float, g: float = 9.81
+    p_G: ArrayLike, R_G_B: ArrayLike, fs: float, g: float = 9.81, up_G: ArrayLike | None = None
 ) -> NDArray[np.float64]:
     """Specific force of a point from its trajectory, expressed in the segment frame.
 
@@ -338,7 +338,11 @@ def specific_force_from_trajectory(
     fs : float
         Sampling rate [Hz].
     g : float, default 9.81
-        Gravity magnitude [m/s²]; G's z axis points up.
+        Gravity magnitude [m/s²].
+    up_G : array_like, shape (3,), optional
+        The true vertical (up) in G, unit; default G's z axis. A lab frame a little off
+        true vertical (e.g. estimated by ``calibration.fit_rotation_and_vertical``)
+        otherwise leaks g·sin(tilt) into the horizontal components.
 
     Returns
     -------
@@ -361,8 +365,10 @@ def specific_force_from_trajectory(
         raise DegenerateInputError(
             f"p_G has shape {p_G.shape} and R_G_B {R.shape}; expected (N, 3) and (N, 3, 3)."
         )
-    f_G = derivative(p_G, fs, order=2)
-    f_G[:, 2] += float(g)
+    up = np.array([0.0, 0.0, 1.0]) if up_G is None else np.asarray(up_G, dtype=float)
+    if up.shape != (3,) or not np.isclose(np.linalg.norm(up), 1.0, atol=1e-6):
+        raise DegenerateInputError(f"up_G is {up_G!r}; expected a unit vector of shape (3,).")
+    f_G = derivative(p_G, fs, order=2) + float(g) * up
     return np.einsum("nji,nj->ni", R, f_G)
 
 

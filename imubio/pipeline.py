@@ -30,6 +30,8 @@ from imubio.study import Recording, Study
 SATURATION_GUARD_S = 0.05
 #: Samples at each end of a trial left out of the metrics (filter edge effects) [s].
 EDGE_S = 0.5
+#: Fewest static poses with which ``lab_vertical="auto"`` estimates the true vertical.
+AUTO_VERTICAL_MIN_POSES = 4
 
 
 # --------------------------------------------------------------------------- loading
@@ -130,7 +132,10 @@ class SegmentCalibration:
     R_M_B : ndarray, shape (3, 3) — segment frame B in the cluster frame M
     p_M_com : ndarray, shape (3,) — segment COM (B's origin) in M [m]
     f_S : ndarray, shape (P, 3) — mean calibrated specific force per pose, in S [m/s²]
-    up_B : ndarray, shape (P, 3) — the lab's up direction per pose, in B (unit)
+    up_B : ndarray, shape (P, 3) — the true up direction per pose, in B (unit)
+    up_G : ndarray, shape (3,) — the true up direction in the lab frame G (unit)
+    lab_vertical : str — how up_G was found: ``"estimate"`` (fitted with R_B_S) or ``"z"`` (G's z axis)
+    R_G_B : ndarray, shape (P, 3, 3) — thigh orientation per pose, from the markers
     """
 
     fit: calibration.RotationFit
@@ -140,6 +145,9 @@ class SegmentCalibration:
     p_M_com: np.ndarray
     f_S: np.ndarray
     up_B: np.ndarray
+    up_G: np.ndarray
+    lab_vertical: str
+    R_G_B: np.ndarray
 
     @property
     def R_B_S(self) -> np.ndarray:
@@ -194,18 +202,35 @@ def pose_measurements(study: Study, sensor_cal: calibration.SensorCalibration,
 
 
 def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
-                      poses: tuple[int, ...] | None = None, g: float = 9.81) -> SegmentCalibration:
+                      poses: tuple[int, ...] | None = None, g: float = 9.81,
+                      lab_vertical: str | None = None) -> SegmentCalibration:
     """R_B_S from the static poses by eq. 1–5, and the cluster-to-segment link (02).
 
     Parameters
     ----------
     poses : tuple of int, optional
-        Indices of the poses to use (default: all); used to show what a degenerate
-        pose set does.
+        Indices of the poses to use (default: all).
+    lab_vertical : {"auto", "estimate", "z"}, optional
+        ``"z"``: the paper's eq. 1–5 with the optical frame's z axis taken as vertical;
+        ``"estimate"``: the true vertical fitted together with R_B_S
+        (``calibration.fit_rotation_and_vertical``); ``"auto"``: estimate with four or
+        more poses, else z (with three poses the five unknowns have one equation to
+        spare and the vertical is barely determined). Default: the study's
+        ``poses.lab_vertical`` (itself ``"auto"`` unless set).
     """
     f_S, up_B, clusters, frames = pose_measurements(study, sensor_cal, g=g)
     use = list(range(len(f_S))) if poses is None else list(poses)
-    fit = calibration.fit_rotation(f_S[use], up_B[use] * np.linalg.norm(f_S[use], axis=1)[:, None])
+    mode = lab_vertical or study.lab_vertical
+    if mode == "auto":
+        mode = "estimate" if len(use) >= AUTO_VERTICAL_MIN_POSES else "z"
+    R_G_B = np.array([frames[i][0] for i in use])
+    if mode == "estimate":
+        fit, up_G = calibration.fit_rotation_and_vertical(f_S[use], R_G_B)
+        up_B = np.einsum("nji,j->ni", np.array([f[0] for f in frames]), up_G)  # R_G_Bᵀ up_G
+    elif mode == "z":
+        fit, up_G = calibration.fit_rotation(f_S[use], up_B[use]), np.array([0.0, 0.0, 1.0])
+    else:
+        raise StudyError(f"lab_vertical is {mode!r}; use 'estimate' or 'z'")
     reference_M = markers.cluster_reference(clusters[use[0]])
     R_M_B, p_M_com = [], []
     for i in use:
@@ -223,7 +248,7 @@ def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
         "residual [deg]": np.degrees(fit.residuals),
     }).set_index("pose")
     return SegmentCalibration(fit, table, reference_M, R_M_B, np.mean(p_M_com, axis=0),
-                              f_S[use], up_B[use])
+                              f_S[use], up_B[use], up_G, mode, R_G_B)
 
 
 # ------------------------------------------------------- 03 reference angular velocity
@@ -300,7 +325,8 @@ def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCa
     Butterworth at ``cutoff_hz``), fitted to the cluster reference frame by frame, and
     carried to the thigh frame by the link found in the static poses. ω_B follows from
     the quaternions of R_G_B (the paper's quaternion derivative); the COM's specific
-    force from its trajectory, differentiated twice with gravity added.
+    force from its trajectory, differentiated twice with gravity added along the true
+    vertical found in the static poses (``segment_cal.up_G``).
     """
     trial, pts = cluster_points(study, recording)
     gaps = pd.Series(markers.gap_fraction(trial.markers(list(study.segment.cluster))),
@@ -311,7 +337,8 @@ def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCa
     com_G = fit.p_G_M + fit.R_G_M @ segment_cal.p_M_com
     q_G_B = rotations.quat_unwrap(rotations.quat_from_matrix(R_G_B))
     omega_B = kinematics.angular_velocity(q_G_B, trial.point_rate, frame="body")
-    f_com_B = kinematics.specific_force_from_trajectory(com_G, R_G_B, trial.point_rate, g=g)
+    f_com_B = kinematics.specific_force_from_trajectory(com_G, R_G_B, trial.point_rate, g=g,
+                                                        up_G=segment_cal.up_G)
     return MarkerKinematics(recording.name, trial.point_time, float(trial.point_rate),
                             float(cutoff_hz), R_G_B, q_G_B, com_G, omega_B, f_com_B, gaps)
 

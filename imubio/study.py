@@ -87,6 +87,7 @@ class Study:
     poses: tuple[Recording, ...]
     sit_to_stand: tuple[Recording, ...]
     turn_angle_deg: float = 360.0
+    lab_vertical: str = "auto"
     marker_cutoff_hz: float | None = None
     max_gap_s: float = 0.1
     ground_truth: Path | None = None
@@ -214,6 +215,12 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
     if cutoff is not None and (not isinstance(cutoff, (int, float)) or cutoff <= 0):
         raise StudyError(f"{where}: filters.marker_cutoff_hz is {cutoff!r}; expected a "
                          "positive number in Hz, or leave it out to choose it by residual analysis")
+    poses_t = reader.table("poses")
+    lab_vertical = reader.get(poses_t, "poses.lab_vertical", str, "auto")
+    if lab_vertical not in ("auto", "estimate", "z"):
+        raise StudyError(f"{where}: poses.lab_vertical is {lab_vertical!r}; use 'estimate' (fit the "
+                         "true vertical with R_B_S), 'z' (the optical frame's z axis is vertical) or "
+                         "'auto' (estimate with 4 or more poses, else z)")
     truth = doc.get("ground_truth")
     truth_path = None
     if truth is not None:
@@ -222,10 +229,11 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
     study = Study(
         path=where, name=str(doc.get("name", where.stem)), segment=segment, imu=imu,
         characterisation=reader.recordings(char_t, "characterisation", source, need_c3d=False),
-        poses=reader.recordings(reader.table("poses"), "poses", source),
+        poses=reader.recordings(poses_t, "poses", source),
         sit_to_stand=reader.recordings(reader.table("sit_to_stand"), "sit_to_stand", source),
         turn_angle_deg=float(reader.get(char_t, "characterisation.turn_angle_deg",
                                         (int, float), 360.0)),
+        lab_vertical=lab_vertical,
         marker_cutoff_hz=None if cutoff is None else float(cutoff),
         max_gap_s=float(filters.get("max_gap_s", 0.1)),
         ground_truth=truth_path)

@@ -558,3 +558,71 @@ def test_characterise_missing_turn_message():
     acc, gyro, fs, _ = _simulate_static_set(rng, turn_axes="xy", rest_s=2.0)
     with pytest.raises(DegenerateInputError, match=r"with x, y up"):
         characterise(acc, gyro, fs)
+
+
+# --------------------------------------------------------------------------------------
+# eq. 1–5 with the lab vertical estimated
+# --------------------------------------------------------------------------------------
+def _tilted_poses(rng, n, tilt_deg, sigma):
+    """n random thigh orientations, a lab tilted by tilt_deg, direction noise σ [rad]."""
+    from scipy.spatial.transform import Rotation
+
+    R_B_S = Rotation.random(random_state=rng).as_matrix()
+    axis = np.array([np.cos(rng.uniform(0, 2 * np.pi)), np.sin(rng.uniform(0, 2 * np.pi)), 0.0])
+    up_G = Rotation.from_rotvec(np.radians(tilt_deg) * axis).apply([0.0, 0.0, 1.0])
+    R_G_B = Rotation.random(n, random_state=rng).as_matrix()
+    clean = np.einsum("ji,nkj,k->ni", R_B_S, R_G_B, up_G)  # R_B_Sᵀ R_G_Bᵀ up_G
+    noise = Rotation.from_rotvec(rng.normal(scale=sigma, size=(n, 3))).apply(clean)
+    return 9.81 * noise, R_G_B, R_B_S, up_G
+
+
+def test_fit_rotation_and_vertical_removes_the_lab_tilt():
+    # A 0.3° lab tilt with 0.05° direction noise: the plain fit (z taken as up) carries the
+    # tilt into R; the joint fit must recover R to the noise level (≤ 5σ_angle with 5 poses)
+    # and the vertical likewise.
+    from imubio.calibration import fit_rotation_and_vertical
+
+    rng = np.random.default_rng(710)
+    sigma = np.radians(0.05)
+    v_S, R_G_B, R_B_S, up_G = _tilted_poses(rng, 5, 0.3, sigma)
+    plain = fit_rotation(v_S, np.einsum("nji,j->ni", R_G_B, [0.0, 0.0, 1.0]))
+    joint, up = fit_rotation_and_vertical(v_S, R_G_B)
+
+    def angle(R):
+        return np.degrees(np.arccos(np.clip((np.trace(R.T @ R_B_S) - 1) / 2, -1, 1)))
+
+    assert angle(plain.R) > 0.15  # most of the 0.3° tilt lands in the plain fit
+    assert angle(joint.R) < 5 * np.degrees(sigma)
+    assert np.degrees(np.arccos(np.clip(up @ up_G, -1, 1))) < 5 * np.degrees(sigma)
+
+
+def test_fit_rotation_and_vertical_covariance_matches_monte_carlo():
+    # The joint covariance (R's block, tilt uncertainty propagated) against the empirical
+    # spread over 300 noisy repeats of one geometry; the mean squared error / predicted
+    # trace ratio has a relative standard error of about sqrt(2 / (3·300)) ≈ 5 %, and the
+    # σ² estimate from 2n − 5 = 5 dof adds scatter, so accept 1 ± 0.3.
+    from scipy.spatial.transform import Rotation
+    from imubio.calibration import fit_rotation_and_vertical
+
+    rng = np.random.default_rng(711)
+    sigma = np.radians(0.1)
+    _, R_G_B, R_B_S, up_G = _tilted_poses(rng, 5, 0.25, sigma)
+    clean = np.einsum("ji,nkj,k->ni", R_B_S, R_G_B, up_G)
+    sq_err, predicted = [], []
+    for _ in range(300):
+        noisy = Rotation.from_rotvec(rng.normal(scale=sigma, size=(5, 3))).apply(clean)
+        fit, _ = fit_rotation_and_vertical(noisy, R_G_B)
+        dtheta = Rotation.from_matrix(R_B_S @ fit.R.T).as_rotvec()
+        sq_err.append(dtheta @ dtheta)
+        predicted.append(np.trace(fit.covariance))
+    ratio = np.mean(sq_err) / np.mean(predicted)
+    assert 0.7 < ratio < 1.3, ratio
+
+
+def test_fit_rotation_and_vertical_needs_three_poses():
+    from imubio.calibration import fit_rotation_and_vertical
+
+    rng = np.random.default_rng(712)
+    v_S, R_G_B, _, _ = _tilted_poses(rng, 2, 0.2, 1e-3)
+    with pytest.raises(DegenerateInputError, match="at least 3"):
+        fit_rotation_and_vertical(v_S, R_G_B)

@@ -304,3 +304,16 @@ def test_lever_arm_fit_single_axis_rotation_raises():
     f = np.zeros((n, 3))
     with pytest.raises(DegenerateInputError, match="more than one axis"):
         lever_arm_fit(f, f, w, wd)
+
+
+def test_specific_force_from_trajectory_tilted_vertical():
+    # At rest the specific force is g along the true vertical, whatever G's z axis says:
+    # with up_G tilted by 0.2° the horizontal components are exactly g·sin(0.2°).
+    from scipy.spatial.transform import Rotation
+    from imubio.kinematics import specific_force_from_trajectory
+
+    up_G = Rotation.from_euler("y", 0.2, degrees=True).apply([0.0, 0.0, 1.0])
+    R_G_B = np.tile(np.eye(3), (6, 1, 1))
+    f_B = specific_force_from_trajectory(np.zeros((6, 3)), R_G_B, 100.0, g=9.81, up_G=up_G)
+    np.testing.assert_allclose(f_B[2], 9.81 * up_G, atol=1e-12)
+    assert abs(f_B[2, 0] - 9.81 * np.sin(np.radians(0.2))) < 1e-12

@@ -1,0 +1,261 @@
+"""The notebooks on a second study that is not the default ``data/study.toml``.
+
+The twin writes (through ``imubio.io``) a study that differs from the default in
+everything a lab's own study may differ in: a left thigh, other labels for every
+marker and IMU channel, another sensor orientation ``R_B_S`` and mounting site (so
+another lever arm), another clock offset (negative: the IMU runs ahead), markers at
+120 Hz and the IMU logged apart in CSV files at 256 Hz (a rate that does not divide
+the point rate). The four notebooks run on it unchanged, in memory (the committed
+notebooks and figures are never touched), and their validation cells pass: the
+accuracy goals hold on this study too. Without ground truth the validation cells
+skip with a line saying so. Wrong labels and missing files fail early with
+messages that say what was asked and what there is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from imubio import pipeline
+from imubio.errors import LabelError, StudyError
+from imubio.io import read_c3d, read_imu_csv
+from imubio.simulate import TwinConfig, generate
+from imubio.study import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = ROOT / "notebooks"
+FIGURES = ROOT / "figures"
+NOTEBOOK_NAMES = sorted(p.name for p in NOTEBOOKS.glob("[0-9][0-9]_*.ipynb"))
+
+STUDY_NAME = "second study: left thigh, IMU in CSV at 256 Hz"
+CLUSTER = ("LTHA", "LTHB", "LTHC", "LTHD")
+ANATOMICAL = ("L_TROCH", "L_EPI_LAT", "L_EPI_MED")
+ACCEL = ("acc1", "acc2", "acc3")
+GYRO = ("gyr1", "gyr2", "gyr3")
+POINT_RATE = 120.0
+IMU_RATE = 256.0
+
+CONFIG = TwinConfig.small(
+    seed=424242, study_name=STUDY_NAME, side="left",
+    cluster_labels=CLUSTER, proximal_label=ANATOMICAL[0],
+    lateral_distal_label=ANATOMICAL[1], medial_distal_label=ANATOMICAL[2],
+    accel_labels=ACCEL, gyro_labels=GYRO,
+    point_rate=POINT_RATE, imu_rate=IMU_RATE, imu_source="csv",
+    R_B_S_euler_deg=(-70.0, 25.0, -150.0),        # default twin: (35, -55, 120)
+    sensor_site_A=(-0.055, -0.120, 0.070),         # default twin: (0.065, -0.150, 0.055)
+    clock_offset_s=-0.0061,                        # default twin: +0.0037
+    # small() holds the sensor still for only 1.0-1.5 s around each gyro turn, which
+    # calibration.find_rests (0.5 s window, 0.1 s trims, 1 s minimum) misses for most
+    # seeds; 2 s rests are what a lab would record anyway.
+    turn_rest_s=2.0,
+)
+
+SKIP_LINE = "validation against the twin skipped"
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _tree_hashes(*roots: Path) -> dict[str, str]:
+    """sha256 of every file below the given paths (files or folders)."""
+    out = {}
+    for root in roots:
+        files = [root] if root.is_file() else sorted(p for p in root.rglob("*") if p.is_file())
+        for path in files:
+            out[str(path.relative_to(ROOT))] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _repo_state() -> dict[str, str]:
+    return _tree_hashes(*sorted(NOTEBOOKS.glob("*.ipynb")), FIGURES)
+
+
+def _output_text(cell) -> str:
+    """Everything a code cell showed: streams, plain-text results, errors."""
+    parts = []
+    for out in cell.get("outputs", []):
+        if out.get("output_type") == "stream":
+            parts.append(out.get("text", ""))
+        elif out.get("output_type") in ("execute_result", "display_data"):
+            parts.append(out.get("data", {}).get("text/plain", ""))
+        elif out.get("output_type") == "error":
+            parts.append("\n".join(out.get("traceback", [])))
+    return "\n".join(parts)
+
+
+def _execute(name: str):
+    """Execute an in-memory copy of a notebook (outputs cleared first); return it.
+
+    The kernel inherits os.environ, so IMUBIO_STUDY / IMUBIO_FIGURES must be set
+    (monkeypatch) before calling. Nothing is written back to notebooks/.
+    """
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(NOTEBOOKS / name, as_version=4)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            # stale stored outputs must not pass for this run's
+            cell.outputs, cell.execution_count = [], None
+    NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=False,
+                   resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
+    return nb
+
+
+def _validation_cells(nb) -> list:
+    """The code cells that branch on the ground truth (``if truth is None:``)."""
+    return [c for c in nb.cells if c.cell_type == "code" and "truth is None" in c.source]
+
+
+def _first_code_output(nb) -> str:
+    return _output_text(next(c for c in nb.cells if c.cell_type == "code"))
+
+
+def _variant(study_toml: Path, name: str, old: str, new: str) -> Path:
+    """A copy of the study file beside it, with one exact piece of text replaced."""
+    text = study_toml.read_text(encoding="utf-8")
+    assert text.count(old) == 1, f"{old!r} is not once in {study_toml}"
+    path = study_toml.with_name(name)
+    path.write_text(text.replace(old, new), encoding="utf-8")
+    return path
+
+
+# ----------------------------------------------------------------------------- fixture
+
+@pytest.fixture(scope="module")
+def other_study(tmp_path_factory) -> Path:
+    """The second study's study.toml, written by the twin into a temporary folder."""
+    folder = tmp_path_factory.mktemp("other_study")
+    generate(folder, config=CONFIG, progress=False)
+    return folder / "study.toml"
+
+
+def test_other_study_is_a_valid_different_study(other_study):
+    study = load_study(other_study)
+    assert study.name == STUDY_NAME
+    assert study.segment.side == "left"
+    assert study.segment.cluster == CLUSTER and study.segment.anatomical == ANATOMICAL
+    assert study.imu.source == "csv" and study.imu.csv_time_column == "time_s"
+    assert study.imu.accel_channels == ACCEL and study.imu.gyro_channels == GYRO
+    assert study.ground_truth is not None and study.truth() is not None
+    assert len(study.poses) == 3 and len(study.sit_to_stand) == 2
+
+    # The C3D files (imubio.io) hold the markers only, at 120 Hz; checked independently by ezc3d.
+    import ezc3d
+    rec = study.sit_to_stand[0]
+    c3d = ezc3d.c3d(str(rec.c3d))
+    assert float(c3d["parameters"]["POINT"]["RATE"]["value"][0]) == POINT_RATE
+    assert [s.strip() for s in c3d["parameters"]["POINT"]["LABELS"]["value"]] == list(CLUSTER)
+    trial = read_c3d(study.poses[0].c3d)
+    assert trial.point_rate == POINT_RATE and trial.analogs.shape[1] == 0
+    assert set(ANATOMICAL) | set(CLUSTER) <= set(trial.point_labels)
+
+    # The IMU is in CSV files at 256 Hz: not an integer multiple of the point rate.
+    t, values = read_imu_csv(rec.csv, "time_s", list(ACCEL + GYRO))
+    assert values.shape == (t.size, 6)
+    np.testing.assert_allclose(np.diff(t), 1 / IMU_RATE, atol=1e-8)  # times written to 1e-8 s
+    assert IMU_RATE / POINT_RATE % 1 != 0
+
+    # Another sensor orientation and mounting than the default twin's.
+    truth = study.truth()
+    default = json.loads((ROOT / "data" / "truth" / "truth.json").read_text())
+    R_rel = np.array(truth["R_B_S"]).T @ np.array(default["R_B_S"])
+    angle_deg = np.degrees(np.arccos(np.clip((np.trace(R_rel) - 1) / 2, -1, 1)))
+    assert angle_deg > 30.0
+    lever = np.array(truth["lever_arm_B_true_m"])
+    assert np.linalg.norm(lever - np.array(default["lever_arm_B_true_m"])) > 0.05
+    assert truth["side"] == "left" and truth["imu_clock_offset_s"] < 0
+
+
+# ----------------------------------------------------------------------------- notebooks
+
+def test_notebooks_run_and_validate_on_other_study(other_study, tmp_path, monkeypatch):
+    figures_dir = tmp_path / "figures"
+    monkeypatch.setenv("IMUBIO_STUDY", str(other_study))
+    monkeypatch.setenv("IMUBIO_FIGURES", str(figures_dir))
+    before = _repo_state()
+    assert len(NOTEBOOK_NAMES) == 4, NOTEBOOK_NAMES
+
+    for name in NOTEBOOK_NAMES:
+        nb = _execute(name)  # raises CellExecutionError if any cell (or validation assert) fails
+        header = _first_code_output(nb)
+        assert f"study: {STUDY_NAME}" in header, f"{name} did not read IMUBIO_STUDY:\n{header}"
+        assert "ground truth: yes" in header, header
+        cells = _validation_cells(nb)
+        assert cells, f"{name} has no validation cell"
+        for cell in cells:
+            text = _output_text(cell)
+            assert "skipped" not in text, f"{name}: validation skipped on a study with truth:\n{text}"
+            # the goals table was shown (the truth branch ran) and every goal passed
+            assert "figure of merit" in text and "pass" in text, f"{name}:\n{text}"
+            assert "False" not in text, f"{name}: a goal failed:\n{text}"
+
+    written = {p.name for p in figures_dir.glob("*.png")}
+    for fig in ("fig_char_recording", "fig_five_pose_gravity", "fig_marker_omega",
+                "fig3a_sts_natural_1", "fig3b_sts_fast_1"):
+        assert f"{fig}.png" in written, sorted(written)
+    assert _repo_state() == before, "the run changed notebooks/*.ipynb or figures/ in the repo"
+
+
+def test_notebooks_skip_validation_without_truth(other_study, tmp_path, monkeypatch):
+    no_truth = _variant(other_study, "study_no_truth.toml",
+                        'ground_truth = "truth/truth.json"', "")
+    assert load_study(no_truth).truth() is None
+    monkeypatch.setenv("IMUBIO_STUDY", str(no_truth))
+    monkeypatch.setenv("IMUBIO_FIGURES", str(tmp_path / "figures"))
+    before = _repo_state()
+
+    for name in NOTEBOOK_NAMES:
+        nb = _execute(name)
+        header = _first_code_output(nb)
+        assert f"study: {STUDY_NAME}" in header, header
+        assert "ground truth: none - validation cells will be skipped" in header, header
+        cells = _validation_cells(nb)
+        assert cells, f"{name} has no validation cell"
+        for cell in cells:
+            text = _output_text(cell)
+            assert SKIP_LINE in text, f"{name}: no skip line in the validation cell:\n{text}"
+            assert "figure of merit" not in text, text
+    assert _repo_state() == before, "the run changed notebooks/*.ipynb or figures/ in the repo"
+
+
+# ----------------------------------------------------------------------------- errors
+
+@pytest.mark.parametrize("old, new, asked, file_has", [
+    ('cluster = ["LTHA", "LTHB", "LTHC", "LTHD"]', 'cluster = ["LTHA", "LTHB", "LTHC", "LTH_D"]',
+     "LTH_D", ["LTHD", "L_TROCH"]),
+    ('proximal = "L_TROCH"', 'proximal = "L_TROCHANTER"', "L_TROCHANTER", ["L_TROCH", "LTHA"]),
+    ('gyro_channels = ["gyr1", "gyr2", "gyr3"]', 'gyro_channels = ["gyr1", "gyr2", "gyr_z"]',
+     "gyr_z", ["gyr3", "acc1", "time_s"]),
+], ids=["cluster", "anatomical", "gyro-channel"])
+def test_wrong_label_names_asked_and_present_labels(other_study, old, new, asked, file_has):
+    path = _variant(other_study, f"study_wrong_{asked}.toml", old, new)
+    study = load_study(path)  # labels are only checked against the files when read
+    with pytest.raises((LabelError, StudyError)) as info:
+        pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
+    message = str(info.value)
+    assert repr(asked) in message, message
+    for label in file_has:
+        assert label in message, message
+
+
+@pytest.mark.parametrize("old, new, key", [
+    ('c3d = "pose_2.c3d"', 'c3d = "pose_2_lost.c3d"', "poses.files"),
+    ('csv = "sts_fast_1_imu.csv"', 'csv = "sts_fast_1_imu_lost.csv"', "sit_to_stand.files"),
+    ('csv = "characterisation_imu.csv"', 'csv = "char_lost.csv"', "characterisation.files"),
+    ('ground_truth = "truth/truth.json"', 'ground_truth = "truth/lost.json"', "ground_truth"),
+], ids=["pose-c3d", "sts-csv", "characterisation-csv", "ground-truth"])
+def test_missing_file_is_named_at_load(other_study, old, new, key):
+    missing = new.split('"')[1]
+    path = _variant(other_study, f"study_missing_{Path(missing).stem}.toml", old, new)
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    message = str(info.value)
+    assert repr(missing) in message and key in message, message
+    assert str(path) in message, message  # and which study file says so
+    assert tomllib.loads(path.read_text())  # the variant itself is valid TOML
