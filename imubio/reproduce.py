@@ -36,6 +36,36 @@ def notebook_paths(folder: str | os.PathLike | None = None) -> list[Path]:
     return paths
 
 
+def run_notebook(nb, folder: Path, timeout_s: int = 900):
+    """Execute an in-memory notebook in a fresh kernel started in ``folder``; return it.
+
+    The kernel inherits this process's environment (``IMUBIO_STUDY``, ``IMUBIO_FIGURES``)
+    and talks over local IPC sockets in a private folder, so nothing listens on the
+    network. Nothing is written to disk but what the notebook itself writes.
+
+    Raises
+    ------
+    ImubioError
+        A cell raised; the message names the cell's error.
+    """
+    from jupyter_client.manager import KernelManager
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    with tempfile.TemporaryDirectory(prefix="imubio-kernel-") as sockets:
+        km = KernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
+        client = NotebookClient(nb, km=km, timeout=timeout_s, kernel_name=KERNEL,
+                                record_timing=False, resources={"metadata": {"path": str(folder)}})
+        try:
+            client.execute()
+        except CellExecutionError as err:
+            raise ImubioError(f"a cell failed:\n{err}") from None
+        finally:
+            if km.has_kernel:  # the client does not stop a kernel it was handed
+                km.shutdown_kernel(now=False)
+    return nb
+
+
 def execute_notebook(path: Path, timeout_s: int = 900) -> None:
     """Execute one notebook in a fresh kernel and write its outputs back in place.
 
@@ -45,25 +75,12 @@ def execute_notebook(path: Path, timeout_s: int = 900) -> None:
         A cell raised; the message names the notebook and the cell's error.
     """
     import nbformat
-    from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError
-
-    from jupyter_client.manager import KernelManager
 
     nb = nbformat.read(path, as_version=4)
-    with tempfile.TemporaryDirectory(prefix="imubio-kernel-") as sockets:
-        # Local IPC sockets in a private folder: nothing listens on the network.
-        km = KernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
-        client = NotebookClient(nb, km=km, timeout=timeout_s, kernel_name=KERNEL,
-                                record_timing=False,
-                                resources={"metadata": {"path": str(path.parent)}})
-        try:
-            client.execute()
-        except CellExecutionError as err:
-            raise ImubioError(f"{path.name} failed:\n{err}") from None
-        finally:
-            if km.has_kernel:  # the client does not stop a kernel it was handed
-                km.shutdown_kernel(now=False)
+    try:
+        run_notebook(nb, path.parent, timeout_s)
+    except ImubioError as err:
+        raise ImubioError(f"{path.name}: {err}") from None
     # Keep only what JupyterLab needs to start the kernel; nothing machine-specific.
     nb.metadata = {
         "kernelspec": {"display_name": "Python 3 (ipykernel)", "language": "python",

@@ -95,16 +95,15 @@ def _execute(name: str):
     (monkeypatch) before calling. Nothing is written back to notebooks/.
     """
     import nbformat
-    from nbclient import NotebookClient
+
+    from imubio.reproduce import run_notebook
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     for cell in nb.cells:
         if cell.cell_type == "code":
             # stale stored outputs must not pass for this run's
             cell.outputs, cell.execution_count = [], None
-    NotebookClient(nb, timeout=600, kernel_name="python3", record_timing=False,
-                   resources={"metadata": {"path": str(NOTEBOOKS)}}).execute()
-    return nb
+    return run_notebook(nb, NOTEBOOKS, timeout_s=600)
 
 
 def _validation_cells(nb) -> list:
@@ -182,7 +181,7 @@ def test_notebooks_run_and_validate_on_other_study(other_study, tmp_path, monkey
     assert len(NOTEBOOK_NAMES) == 4, NOTEBOOK_NAMES
 
     for name in NOTEBOOK_NAMES:
-        nb = _execute(name)  # raises CellExecutionError if any cell (or validation assert) fails
+        nb = _execute(name)  # raises ImubioError if any cell (or validation assert) fails
         header = _first_code_output(nb)
         assert f"study: {STUDY_NAME}" in header, f"{name} did not read IMUBIO_STUDY:\n{header}"
         assert "ground truth: yes" in header, header
