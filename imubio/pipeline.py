@@ -444,13 +444,17 @@ class TrialComparison:
     used: np.ndarray
     saturated: np.ndarray
 
+    def pairs(self):
+        """``(quantity, imu, markers, unit)`` for ω [°/s] and COM specific force [m/s²],
+        over the samples that enter the metrics."""
+        deg = np.degrees(1.0)
+        yield "omega_B", self.omega_imu_B[self.used] * deg, self.omega_markers_B[self.used] * deg, "deg/s"
+        yield "f_com_B", self.f_imu_B[self.used], self.f_markers_B[self.used], "m/s^2"
+
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per axis: ω in °/s, specific force in m/s²."""
         rows = []
-        for quantity, a, b, scale, unit in (
-                ("omega_B", self.omega_imu_B, self.omega_markers_B, np.degrees(1.0), "deg/s"),
-                ("f_com_B", self.f_imu_B, self.f_markers_B, 1.0, "m/s^2")):
-            a, b = a[self.used] * scale, b[self.used] * scale
+        for quantity, a, b, unit in self.pairs():
             for k, axis in enumerate("xyz"):
                 rows.append({"trial": self.name, "quantity": quantity, "axis": axis, "unit": unit,
                              "rmse": float(metrics.rmse(a[:, k], b[:, k])),
@@ -513,11 +517,10 @@ def pooled_metrics(comparisons: list[TrialComparison]) -> pd.DataFrame:
     ω in °/s, specific force in m/s². This is the figure the goals are stated for.
     """
     rows = {}
-    for quantity, scale, unit in (("omega_B", np.degrees(1.0), "deg/s"), ("f_com_B", 1.0, "m/s^2")):
-        a = np.concatenate([getattr(c, "omega_imu_B" if quantity == "omega_B" else "f_imu_B")[c.used]
-                            for c in comparisons]).ravel() * scale
-        b = np.concatenate([getattr(c, "omega_markers_B" if quantity == "omega_B" else "f_markers_B")[c.used]
-                            for c in comparisons]).ravel() * scale
+    for per_trial in zip(*(c.pairs() for c in comparisons)):
+        quantity, unit = per_trial[0][0], per_trial[0][3]
+        a = np.concatenate([imu.ravel() for _, imu, _, _ in per_trial])
+        b = np.concatenate([mark.ravel() for _, _, mark, _ in per_trial])
         rows[quantity] = {"unit": unit, "rmse": float(metrics.rmse(a, b)),
                           "r": float(metrics.pearson_r(a, b)), "n": int(np.isfinite(a - b).sum())}
     return pd.DataFrame(rows).T.astype({"rmse": float, "r": float, "n": int})
