@@ -137,3 +137,13 @@ def check_goals(measured: dict[str, float]) -> pd.DataFrame:
         rows.append({"figure of merit": key, "measured": value, "goal": goal,
                      "kind": "min" if key.endswith("_r") else "max", "pass": bool(ok)})
     return pd.DataFrame(rows).set_index("figure of merit")
+
+
+#: The DESIGN's natural-speed sit-to-stand: rise time 1.5–2.2 s (the fast trial: ≈ 0.9 s).
+NATURAL_RISE_S = (1.5, 2.2)
+
+
+def is_natural_trial(truth: dict, name: str) -> bool:
+    """Whether the twin's trial ``name`` is a natural-speed one (by its true rise time)."""
+    rise = truth["trials"][name]["rise_time_s"]
+    return NATURAL_RISE_S[0] <= rise <= NATURAL_RISE_S[1]
