@@ -274,6 +274,7 @@ def fit_rotation_and_vertical(
     *,
     max_iter: int = 500,
     tol: float = 1e-12,
+    up_start: np.ndarray | None = None,
 ) -> tuple[RotationFit, np.ndarray]:
     """Eq. 1–5 with the lab's true vertical estimated too (an extension of the paper).
 
@@ -297,6 +298,8 @@ def fit_rotation_and_vertical(
         As :func:`fit_rotation`.
     max_iter, tol : int, float
         Iteration limit, and the change of ``up_G`` below which it stops.
+    up_start : array_like, shape (3,), optional
+        The lab's nominal up axis in G to start from (default G's z axis).
 
     Returns
     -------
@@ -336,7 +339,8 @@ def fit_rotation_and_vertical(
     if not (np.isfinite(a).all() and np.isfinite(R_G_B).all()):
         raise DegenerateInputError("v_S or R_G_B has NaN or infinite values; drop those poses")
     a = a / np.linalg.norm(a, axis=1, keepdims=True)
-    up = np.array([0.0, 0.0, 1.0])
+    up = np.array([0.0, 0.0, 1.0]) if up_start is None else np.asarray(up_start, float)
+    up = up / np.linalg.norm(up)
     for _ in range(max_iter):
         fit = fit_rotation(a, np.einsum("nji,j->ni", R_G_B, up), weights)
         new = np.einsum("nij,nj->i", R_G_B, a @ fit.R.T)

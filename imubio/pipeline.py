@@ -14,6 +14,7 @@ Nothing here writes files: results are returned to the notebook that asked.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -21,13 +22,18 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from imubio import calibration, kinematics, markers, metrics, rotations, sensor, signals
-from imubio.errors import DegenerateInputError, StudyError
+from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError
 from imubio.io import Trial, read_c3d, read_imu_csv
 from imubio.study import Recording, Study
 
-#: How far either side of a saturated gyro sample the low-pass filter smears the
-#: clipping; samples within it are left out of the metrics too [s].
+#: Shortest guard band either side of a saturated sample, left out of the metrics too [s];
+#: the band widens to one period of the low-pass cut-off, over which the filter smears.
 SATURATION_GUARD_S = 0.05
+#: Largest residual angle a static pose may leave in eq. 1–5 before it is reported [deg]:
+#: far above sensor and marker noise, so a larger one means a wrong up axis, labels or pose.
+POSE_RESIDUAL_WARN_DEG = 3.0
+#: Relative difference below which two sample rates count as the same rate.
+RATE_TOLERANCE = 1e-4
 #: Samples at each end of a trial left out of the metrics (filter edge effects) [s].
 EDGE_S = 0.5
 #: Fewest static poses with which ``lab_vertical="auto"`` estimates the true vertical.
@@ -61,16 +67,39 @@ def load_imu(study: Study, recording: Recording) -> ImuSignals:
     if study.imu.source == "c3d":
         trial = read_c3d(recording.c3d)
         values = trial.analogs_of(labels)
-        time, rate = trial.analog_time, float(trial.analog_rate)
+        time, rate, source = trial.analog_time, float(trial.analog_rate), recording.c3d
     else:
         time, values = read_imu_csv(recording.csv, study.imu.csv_time_column, labels)
+        source = recording.csv
         steps = np.diff(time)
         if time.size < 2 or not np.all(steps > 0):
-            raise StudyError(f"{recording.csv}: the time column {study.imu.csv_time_column!r} "
+            raise StudyError(f"{source}: the time column {study.imu.csv_time_column!r} "
                              "must increase strictly; sort the file or fix the clock")
         rate = float(1.0 / np.median(steps))
+        uneven = np.flatnonzero(np.abs(steps * rate - 1.0) > 0.25)
+        if uneven.size:
+            k = int(uneven[0])
+            raise StudyError(
+                f"{source}: the IMU's time steps are not uniform: {uneven.size} step(s) differ from "
+                f"1/{rate:.6g} s by more than a quarter sample, the first between rows {k + 1} and "
+                f"{k + 2} (t = {time[k]:.6g} → {time[k + 1]:.6g} s). Samples were dropped or the clock "
+                "jitters; resample the IMU to a uniform rate (or split the recording at the gap)")
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = (int(v[0]) for v in np.nonzero(bad))
+        raise StudyError(f"{source}: channel {labels[col]!r} has {int(bad[:, col].sum())} empty or "
+                         f"non-finite sample(s), the first at sample {row} (t = {time[row]:.6g} s); "
+                         "the IMU must be complete — fill or cut the gap before using the recording")
     return ImuSignals(recording.name, np.asarray(time, float), rate,
                       np.asarray(values[:, :3], float), np.asarray(values[:, 3:], float))
+
+
+def common_rate(rates: list[float], what: str) -> float:
+    """The one sample rate of several recordings, within :data:`RATE_TOLERANCE`."""
+    if max(rates) - min(rates) > RATE_TOLERANCE * max(rates):
+        raise StudyError(f"the {what} have different IMU rates {sorted(set(round(r, 6) for r in rates))} Hz; "
+                         "record (or resample) them at one rate")
+    return float(np.median(rates))
 
 
 def load_markers(recording: Recording) -> Trial:
@@ -85,14 +114,17 @@ def sensor_specs(study: Study) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSe
 
     When the study's IMU is already in SI units (``imu.units = "SI"``), the specs are
     restated in those units (zero 0, sensitivity 1, rails converted), so the same
-    characterisation and saturation checks apply.
+    characterisation and saturation checks apply; ``imu.accel_rails`` / ``imu.gyro_rails``
+    in the study replace the datasheet's output limits.
     """
     specs = sensor.spec_by_name(study.imu.accel_model), sensor.spec_by_name(study.imu.gyro_model)
-    if study.imu.units == "V":
-        return specs
-    return tuple(replace(s, nominal_zero=0.0, nominal_sensitivity=1.0,
-                         rails=tuple((r - s.nominal_zero) / s.nominal_sensitivity for r in s.rails))
-                 for s in specs)
+    if study.imu.units == "SI":
+        specs = tuple(replace(s, nominal_zero=0.0, nominal_sensitivity=1.0,
+                              rails=tuple((r - s.nominal_zero) / s.nominal_sensitivity for r in s.rails))
+                      for s in specs)
+    # A lab's own unit may clip elsewhere than the datasheet says: the study can say where.
+    return tuple(s if rails is None else replace(s, rails=rails)
+                 for s, rails in zip(specs, (study.imu.accel_rails, study.imu.gyro_rails)))
 
 
 # ----------------------------------------------------------- 01 characterisation
@@ -105,14 +137,11 @@ def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt
     (``"paper"``, ``"six_position"`` or the default ``"tilt_robust"``).
     """
     parts = [load_imu(study, rec) for rec in study.characterisation]
-    rates = {p.rate for p in parts}
-    if len(rates) != 1:
-        raise StudyError(f"the characterisation files have different IMU rates {sorted(rates)} Hz; "
-                         "record them at one rate")
+    rate = common_rate([p.rate for p in parts], "characterisation files")
     acc = np.concatenate([p.accel_raw for p in parts])
     gyr = np.concatenate([p.gyro_raw for p in parts])
     accel_spec, gyro_spec = sensor_specs(study)
-    return calibration.characterise(acc, gyr, parts[0].rate, turn_angle_deg=study.turn_angle_deg,
+    return calibration.characterise(acc, gyr, rate, turn_angle_deg=study.turn_angle_deg,
                                     g=g, accel_method=accel_method, accel_spec=accel_spec,
                                     gyro_spec=gyro_spec)
 
@@ -134,7 +163,7 @@ class SegmentCalibration:
     f_S : ndarray, shape (P, 3) — mean calibrated specific force per pose, in S [m/s²]
     up_B : ndarray, shape (P, 3) — the true up direction per pose, in B (unit)
     up_G : ndarray, shape (3,) — the true up direction in the lab frame G (unit)
-    lab_vertical : str — how up_G was found: ``"estimate"`` (fitted with R_B_S) or ``"z"`` (G's z axis)
+    lab_vertical : str — how up_G was found: ``"estimate"`` (fitted with R_B_S) or ``"given"``
     R_G_B : ndarray, shape (P, 3, 3) — thigh orientation per pose, from the markers
     """
 
@@ -163,7 +192,7 @@ def _still_frames(trial: Trial, imu: ImuSignals, rest: slice) -> np.ndarray:
 
 def pose_measurements(study: Study, sensor_cal: calibration.SensorCalibration,
                       g: float = 9.81) -> tuple[np.ndarray, np.ndarray, list, list]:
-    """Per static pose: mean calibrated specific force in S, and lab-up in B from markers.
+    """Per static pose: mean calibrated specific force in S, and the lab's up in B from markers.
 
     Returns ``f_S (P, 3)``, ``up_B (P, 3)``, the per-pose cluster points and the per-pose
     (R_G_B, COM_G) so that the cluster-to-segment link can be formed.
@@ -173,8 +202,10 @@ def pose_measurements(study: Study, sensor_cal: calibration.SensorCalibration,
     for rec in study.poses:
         imu = load_imu(study, rec)
         trial = load_markers(rec)
-        rests = calibration.find_rests(imu.accel_raw, imu.gyro_raw, imu.rate) \
-            if len(imu.time) >= 2 * imu.rate else []
+        try:
+            rests = calibration.find_rests(imu.accel_raw, imu.gyro_raw, imu.rate)
+        except DegenerateInputError as err:
+            raise DegenerateInputError(f"pose {rec.name!r}: {err}") from None
         if not rests:
             raise DegenerateInputError(
                 f"pose {rec.name!r}: the IMU shows no still stretch of at least 1 s; each "
@@ -195,7 +226,7 @@ def pose_measurements(study: Study, sensor_cal: calibration.SensorCalibration,
                                              com_fraction=seg.com_fraction)
         f_acc, _ = sensor_cal.apply(imu.accel_raw[rest], imu.gyro_raw[rest])
         f_S.append(f_acc.mean(axis=0))
-        up_B.append(R_G_B.T @ np.array([0.0, 0.0, 1.0]))
+        up_B.append(R_G_B.T @ study.lab_up)
         clusters.append(trial.markers(list(seg.cluster))[still])
         frames.append((R_G_B, com_G))
     return np.array(f_S), np.array(up_B), clusters, frames
@@ -210,28 +241,46 @@ def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
     ----------
     poses : tuple of int, optional
         Indices of the poses to use (default: all).
-    lab_vertical : {"auto", "estimate", "z"}, optional
-        ``"z"``: the paper's eq. 1–5 with the optical frame's z axis taken as vertical;
-        ``"estimate"``: the true vertical fitted together with R_B_S
+    lab_vertical : {"auto", "estimate", "given"}, optional
+        ``"given"``: the paper's eq. 1–5 with the study's ``poses.lab_up`` (default the
+        optical frame's z axis) taken as exactly vertical; ``"estimate"``: the true
+        vertical fitted together with R_B_S, starting from ``lab_up``
         (``calibration.fit_rotation_and_vertical``); ``"auto"``: estimate with four or
-        more poses, else z (with three poses the five unknowns have one equation to
+        more poses, else given (with three poses the five unknowns have one equation to
         spare and the vertical is barely determined). Default: the study's
         ``poses.lab_vertical`` (itself ``"auto"`` unless set).
+
+    Warns
+    -----
+    DegenerateGeometryWarning
+        A pose leaves a residual above ``POSE_RESIDUAL_WARN_DEG``: far more than noise,
+        so the lab's up axis, the marker labels or that pose is wrong.
     """
     f_S, up_B, clusters, frames = pose_measurements(study, sensor_cal, g=g)
     use = list(range(len(f_S))) if poses is None else list(poses)
     mode = lab_vertical or study.lab_vertical
     if mode == "auto":
-        mode = "estimate" if len(use) >= AUTO_VERTICAL_MIN_POSES else "z"
+        mode = "estimate" if len(use) >= AUTO_VERTICAL_MIN_POSES else "given"
     R_G_B = np.array([frames[i][0] for i in use])
     if mode == "estimate":
-        fit, up_G = calibration.fit_rotation_and_vertical(f_S[use], R_G_B)
+        fit, up_G = calibration.fit_rotation_and_vertical(f_S[use], R_G_B, up_start=study.lab_up)
         up_B = np.einsum("nji,j->ni", np.array([f[0] for f in frames]), up_G)  # R_G_Bᵀ up_G
-    elif mode == "z":
-        fit, up_G = calibration.fit_rotation(f_S[use], up_B[use]), np.array([0.0, 0.0, 1.0])
+    elif mode == "given":
+        fit, up_G = calibration.fit_rotation(f_S[use], up_B[use]), study.lab_up
     else:
-        raise StudyError(f"lab_vertical is {mode!r}; use 'estimate' or 'z'")
-    reference_M = markers.cluster_reference(clusters[use[0]])
+        raise StudyError(f"lab_vertical is {mode!r}; use 'auto', 'estimate' or 'given'")
+    names = [study.poses[i].name for i in use]
+    worst = np.degrees(fit.residuals)
+    if worst.max() > POSE_RESIDUAL_WARN_DEG:
+        bad = [f"{n} ({r:.1f}°)" for n, r in zip(names, worst) if r > POSE_RESIDUAL_WARN_DEG]
+        warnings.warn(
+            f"eq. 1–5 leave residuals far above noise in pose(s) {', '.join(bad)}: the lab's up "
+            f"axis (poses.lab_up = {list(np.round(study.lab_up, 3))}), the anatomical marker labels "
+            "or those poses are wrong; R_B_S is not to be trusted", DegenerateGeometryWarning,
+            stacklevel=2)
+    # The cluster's reference shape comes from the pose where most of its markers are seen.
+    seen = [np.isfinite(clusters[i]).all(axis=2).sum() for i in use]
+    reference_M = markers.cluster_reference(clusters[use[int(np.argmax(seen))]])
     R_M_B, p_M_com = [], []
     for i in use:
         cf = markers.fit_cluster(np.nanmean(clusters[i], axis=0)[None], reference_M)
@@ -240,7 +289,6 @@ def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
         R_M_B.append(R_G_M.T @ R_G_B)
         p_M_com.append(R_G_M.T @ (com_G - p_G_M))
     R_M_B = Rotation.from_matrix(np.array(R_M_B)).mean().as_matrix()
-    names = [study.poses[i].name for i in use]
     table = pd.DataFrame({
         "pose": names,
         "|f_S| [m/s²]": np.linalg.norm(f_S[use], axis=1),
@@ -297,10 +345,12 @@ def choose_marker_cutoff(study: Study, cutoffs: np.ndarray | None = None
     of the per-trial choices is used. Returns the cut-off [Hz] and a table of the
     residual curves (one column per trial, index = trial cut-off [Hz], values [mm]).
     """
-    cutoffs = np.arange(1.0, 20.01, 0.5) if cutoffs is None else np.asarray(cutoffs, float)
     curves, chosen = {}, []
     for rec in study.sit_to_stand:
         trial, pts = cluster_points(study, rec)
+        if cutoffs is None:  # 1 Hz up to 20 Hz, or 0.4 of the point rate when that is lower
+            cutoffs = np.arange(1.0, min(20.0, 0.4 * trial.point_rate) + 1e-9, 0.5)
+        cutoffs = np.asarray(cutoffs, float)
         flat = pts.reshape(len(pts), -1)
         flat = flat[:, np.isfinite(flat).all(axis=0)]  # columns with an unfilled gap sit out
         if flat.shape[1] == 0:
@@ -377,6 +427,17 @@ class ImuKinematics:
         return replace(self, f_com_B=f_com_B)
 
 
+def _bridge(x: np.ndarray, flagged: np.ndarray) -> np.ndarray:
+    """``x`` (N, K) with flagged samples replaced by linear interpolation between neighbours."""
+    if not flagged.any() or flagged.all():
+        return x
+    k = np.arange(len(x))
+    out = x.copy()
+    for j in range(x.shape[1]):
+        out[flagged, j] = np.interp(k[flagged], k[~flagged], x[~flagged, j])
+    return out
+
+
 def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.SensorCalibration,
                    segment_cal: SegmentCalibration, cutoff_hz: float, lever_arm_B: np.ndarray
                    ) -> ImuKinematics:
@@ -391,9 +452,12 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.S
     accel_spec, gyro_spec = sensor_specs(study)
     saturated = (sensor.saturation_mask(imu.gyro_raw, gyro_spec.rails).any(axis=1)
                  | sensor.saturation_mask(imu.accel_raw, accel_spec.rails).any(axis=1))
-    guard = int(round(SATURATION_GUARD_S * imu.rate))
+    guard = int(round(max(SATURATION_GUARD_S, 1.0 / cutoff_hz) * imu.rate))
     excluded = np.convolve(saturated, np.ones(2 * guard + 1), mode="same") > 0
-    f_S, omega_S = sensor_cal.apply(imu.accel_raw, imu.gyro_raw)
+    # Bridge flagged samples before filtering, so a clipped stretch (or a wild value at a
+    # rail) is not smeared across the trial; they and their guard band stay out of the metrics.
+    accel_raw, gyro_raw = _bridge(imu.accel_raw, saturated), _bridge(imu.gyro_raw, saturated)
+    f_S, omega_S = sensor_cal.apply(accel_raw, gyro_raw)
     R_B_S = segment_cal.R_B_S
     omega_B = signals.lowpass(omega_S @ R_B_S.T, imu.rate, cutoff_hz)
     f_sensor_B = signals.lowpass(f_S @ R_B_S.T, imu.rate, cutoff_hz)
@@ -409,16 +473,21 @@ def estimate_delay(marker_trials: list[MarkerKinematics], imu_trials: list[ImuKi
     The delay is the clock offset between the systems plus the gyro's analog-filter
     lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out.
     """
-    rates = {ik.rate for ik in imu_trials}
-    if len(rates) != 1:
-        raise StudyError(f"the sit-to-stand IMU recordings have different rates {sorted(rates)} Hz; "
-                         "one delay can only be estimated at one rate")
+    rate = common_rate([ik.rate for ik in imu_trials], "sit-to-stand recordings")
     pairs = []
     for mk, ik in zip(marker_trials, imu_trials):
         x = signals.resample(mk.time, mk.omega_B, ik.time)
         y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
+        overlap = int((np.isfinite(x).all(1) & np.isfinite(y).all(1)).sum())
+        if overlap < 2 * max_lag_s * rate + 10:
+            warnings.warn(f"trial {ik.name!r}: only {overlap} IMU samples overlap usable marker data; "
+                          "it sits out of the delay estimate", DegenerateGeometryWarning, stacklevel=2)
+            continue
         pairs.append((x, y))
-    return signals.estimate_lag_multi(pairs, rates.pop(), max_lag_s=max_lag_s)
+    if not pairs:
+        raise DegenerateInputError("no sit-to-stand trial has IMU and marker data overlapping in "
+                                   "time; check the files' clocks and the cluster markers' gaps")
+    return signals.estimate_lag_multi(pairs, rate, max_lag_s=max_lag_s)
 
 
 @dataclass(frozen=True)
@@ -473,6 +542,11 @@ def compare_trial(mk: MarkerKinematics, ik: ImuKinematics, delay_gyro_s: float,
     inner[edge:len(ik.time) - edge] = True
     used = (inner & ~ik.excluded & np.isfinite(omega_m).all(1) & np.isfinite(f_m).all(1)
             & np.isfinite(ik.omega_B).all(1))
+    if used.sum() < ik.rate:
+        raise DegenerateInputError(
+            f"trial {ik.name!r}: only {int(used.sum())} of {len(used)} IMU samples can be compared "
+            f"(after {EDGE_S} s edges, saturated stretches and marker gaps); a comparison needs at "
+            "least 1 s. Check the trial, or leave it out of sit_to_stand.files")
     return TrialComparison(ik.name, ik.time - delay_gyro_s, ik.omega_B, omega_m, ik.f_com_B, f_m,
                            used, ik.saturated)
 
@@ -506,7 +580,7 @@ def system_delays(study: Study, marker_trials: list[MarkerKinematics],
     The gyro's is estimated from the data (:func:`estimate_delay`); the accelerometer's
     differs from it only by the two output filters' datasheet lags, 1/(2π f₋₃dB) each.
     """
-    delay_gyro = estimate_delay(marker_trials, imu_trials)
+    delay_gyro = estimate_delay(marker_trials, imu_trials, max_lag_s=study.max_delay_s)
     accel_spec, gyro_spec = sensor_specs(study)
     return delay_gyro, delay_gyro - sensor.filter_lag_s(gyro_spec) + sensor.filter_lag_s(accel_spec)
 

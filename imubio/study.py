@@ -73,6 +73,8 @@ class ImuSpec:
     gyro_model: str
     lever_arm_B: np.ndarray | None = None
     csv_time_column: str = "time_s"
+    accel_rails: tuple[float, float] | None = None
+    gyro_rails: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -88,8 +90,10 @@ class Study:
     sit_to_stand: tuple[Recording, ...]
     turn_angle_deg: float = 360.0
     lab_vertical: str = "auto"
+    lab_up: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     marker_cutoff_hz: float | None = None
     max_gap_s: float = 0.1
+    max_delay_s: float = 0.05
     ground_truth: Path | None = None
     extra: dict = field(default_factory=dict)
 
@@ -174,7 +178,7 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
     if len(cluster) < 3:
         raise StudyError(f"{where}: segment.cluster names {len(cluster)} marker(s) "
                          f"{list(cluster)}; a rigid cluster needs at least 3")
-    com_fraction = float(reader.get(seg, "segment.com_fraction", (int, float), 0.4095))
+    com_fraction = reader.positive(seg, "segment.com_fraction", 0.4095)
     if not 0.0 <= com_fraction <= 1.0:
         raise StudyError(f"{where}: segment.com_fraction is {com_fraction}; "
                          "expected a fraction of the segment length between 0 and 1")
@@ -194,12 +198,8 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
     if units not in ("V", "SI"):
         raise StudyError(f"{where}: imu.units is {units!r}; it must be 'V' (raw sensor "
                          "volts) or 'SI' (m/s² and rad/s)")
-    lever = imu_t.get("lever_arm_B")
-    if lever is not None:
-        lever = np.asarray(lever, dtype=float)
-        if lever.shape != (3,) or not np.all(np.isfinite(lever)):
-            raise StudyError(f"{where}: imu.lever_arm_B is {imu_t['lever_arm_B']!r}; "
-                             "expected three numbers in metres (sensor → segment COM, in B)")
+    lever = reader.numbers(imu_t, "imu.lever_arm_B", 3,
+                           "three numbers in metres (sensor → segment COM, in B)")
     imu = ImuSpec(
         source=source, units=units,
         accel_channels=reader.triple(imu_t, "imu.accel_channels"),
@@ -207,20 +207,32 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
         accel_model=reader.get(imu_t, "imu.accel_model", str, "ADXL203"),
         gyro_model=reader.get(imu_t, "imu.gyro_model", str, "ADXRS150"),
         lever_arm_B=lever,
-        csv_time_column=reader.get(imu_t, "imu.csv_time_column", str, "time_s"))
+        csv_time_column=reader.get(imu_t, "imu.csv_time_column", str, "time_s"),
+        accel_rails=reader.rails(imu_t, "imu.accel_rails"),
+        gyro_rails=reader.rails(imu_t, "imu.gyro_rails"))
 
     char_t = reader.table("characterisation")
     filters = doc.get("filters", {})
     cutoff = filters.get("marker_cutoff_hz")
-    if cutoff is not None and (not isinstance(cutoff, (int, float)) or cutoff <= 0):
+    if cutoff is not None and (not _is_number(cutoff) or cutoff <= 0):
         raise StudyError(f"{where}: filters.marker_cutoff_hz is {cutoff!r}; expected a "
                          "positive number in Hz, or leave it out to choose it by residual analysis")
     poses_t = reader.table("poses")
     lab_vertical = reader.get(poses_t, "poses.lab_vertical", str, "auto")
-    if lab_vertical not in ("auto", "estimate", "z"):
+    if lab_vertical not in ("auto", "estimate", "given"):
         raise StudyError(f"{where}: poses.lab_vertical is {lab_vertical!r}; use 'estimate' (fit the "
-                         "true vertical with R_B_S), 'z' (the optical frame's z axis is vertical) or "
-                         "'auto' (estimate with 4 or more poses, else z)")
+                         "true vertical with R_B_S), 'given' (poses.lab_up is exactly vertical) or "
+                         "'auto' (estimate with 4 or more poses, else given)")
+    lab_up = reader.numbers(poses_t, "poses.lab_up", 3,
+                            "three numbers: the optical frame's up direction, e.g. [0, 0, 1]")
+    if lab_up is None:
+        lab_up = np.array([0.0, 0.0, 1.0])
+    elif np.linalg.norm(lab_up) == 0:
+        raise StudyError(f"{where}: poses.lab_up is {list(lab_up)}; it needs a direction")
+    lab_up = lab_up / np.linalg.norm(lab_up)
+    max_gap = reader.positive(filters, "filters.max_gap_s", 0.1, allow_zero=True)
+    max_delay = reader.positive(filters, "filters.max_delay_s", 0.05)
+    turn_angle = reader.positive(char_t, "characterisation.turn_angle_deg", 360.0)
     truth = doc.get("ground_truth")
     truth_path = None
     if truth is not None:
@@ -231,16 +243,22 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
         characterisation=reader.recordings(char_t, "characterisation", source, need_c3d=False),
         poses=reader.recordings(poses_t, "poses", source),
         sit_to_stand=reader.recordings(reader.table("sit_to_stand"), "sit_to_stand", source),
-        turn_angle_deg=float(reader.get(char_t, "characterisation.turn_angle_deg",
-                                        (int, float), 360.0)),
+        turn_angle_deg=turn_angle,
         lab_vertical=lab_vertical,
+        lab_up=lab_up,
         marker_cutoff_hz=None if cutoff is None else float(cutoff),
-        max_gap_s=float(filters.get("max_gap_s", 0.1)),
+        max_gap_s=max_gap,
+        max_delay_s=max_delay,
         ground_truth=truth_path)
     if len(study.poses) < 3:
         raise StudyError(f"{where}: poses.files lists {len(study.poses)} recording(s); "
                          "the sensor-to-segment rotation needs at least 3 static poses (the paper uses 5)")
     return study
+
+
+def _is_number(value) -> bool:
+    """A TOML integer or float (TOML booleans are Python bools, which are not numbers here)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 class _Reader:
@@ -268,6 +286,35 @@ class _Reader:
             raise StudyError(f"{self.where}: {dotted} is {value!r}; expected {names}")
         return value
 
+    def numbers(self, table: dict, dotted: str, count: int, expected: str) -> np.ndarray | None:
+        """An optional list of ``count`` finite numbers, or None when the key is absent."""
+        key = dotted.rsplit(".", 1)[-1]
+        if key not in table:
+            return None
+        value = table[key]
+        if (not isinstance(value, list) or len(value) != count
+                or not all(_is_number(v) for v in value) or not np.all(np.isfinite(value))):
+            raise StudyError(f"{self.where}: {dotted} is {value!r}; expected {expected}")
+        return np.asarray(value, dtype=float)
+
+    def positive(self, table: dict, dotted: str, default: float, allow_zero: bool = False) -> float:
+        """An optional number > 0 (or ≥ 0), with the key named when it is not."""
+        key = dotted.rsplit(".", 1)[-1]
+        value = table.get(key, default)
+        if not _is_number(value) or not np.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+            bound = "≥ 0" if allow_zero else "> 0"
+            raise StudyError(f"{self.where}: {dotted} is {value!r}; expected a number {bound}")
+        return float(value)
+
+    def rails(self, table: dict, dotted: str) -> tuple[float, float] | None:
+        """Optional output limits (low, high) of a sensor, in the study's IMU units."""
+        pair = self.numbers(table, dotted, 2, "two numbers (low, high): where the output clips")
+        if pair is None:
+            return None
+        if not pair[0] < pair[1]:
+            raise StudyError(f"{self.where}: {dotted} is {list(pair)}; low must be below high")
+        return float(pair[0]), float(pair[1])
+
     def triple(self, table: dict, dotted: str) -> tuple[str, str, str]:
         value = self.get(table, dotted, list)
         if len(value) != 3 or not all(isinstance(v, str) for v in value):
@@ -293,7 +340,7 @@ class _Reader:
                 entry = {"c3d": entry} if entry.lower().endswith(".c3d") else {"csv": entry}
             if not isinstance(entry, dict) or not set(entry) <= {"c3d", "csv", "name"}:
                 raise StudyError(f"{self.where}: {key}.files has {entry!r}; each entry is a "
-                                 "file name or a table {{ c3d = ..., csv = ... }}")
+                                 "file name or a table { c3d = ..., csv = ... }")
             c3d = self.existing(entry["c3d"], f"{key}.files") if "c3d" in entry else None
             csv = self.existing(entry["csv"], f"{key}.files") if "csv" in entry else None
             if need_c3d and c3d is None:
