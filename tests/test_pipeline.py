@@ -6,12 +6,16 @@ and an IMU given in SI units instead of volts.
 """
 
 import dataclasses
+import shutil
+import warnings
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from imubio import pipeline, sensor, validation
+from imubio.errors import DegenerateGeometryWarning, StudyError
+from imubio.io import read_c3d, write_c3d
 from imubio.simulate import TwinConfig, generate
 from imubio.study import load_study
 
@@ -84,3 +88,78 @@ def test_imu_in_si_units_gives_the_same_calibration_goals(si_study):
     ik = pipeline.imu_kinematics(si_study, fast, sensor_cal, segment_cal, 6.0, np.zeros(3))
     true_sat = validation.truth_series(si_study.truth_series_path(fast))["gyro_saturated"] > 0
     assert true_sat.any() and not (true_sat.to_numpy() & ~ik.saturated).any()
+
+
+@pytest.fixture(scope="module")
+def csv_twin(tmp_path_factory):
+    """A small twin with the IMU in CSV files (5 poses, so the vertical can be estimated)."""
+    root = tmp_path_factory.mktemp("csv_twin")
+    generate(root, TwinConfig.small(imu_source="csv", n_poses=5, seed=5150), progress=False)
+    return root
+
+
+def _copy(root, tmp_path):
+    dest = tmp_path / "study"
+    shutil.copytree(root, dest)
+    return dest
+
+
+def test_lab_up_other_than_z(csv_twin, tmp_path):
+    # A lab whose optical frame has y pointing down: every C3D rotated by +90° about x
+    # (z → −y) and rewritten through imubio.io. Told lab_up = [0, -1, 0], eq. 1–5 meet their
+    # goal; left at the default z, the poses' residuals are far above noise and it warns.
+    root = _copy(csv_twin, tmp_path)
+    R_new_old = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # maps old lab coords to new
+    for path in sorted(root.glob("*.c3d")):
+        trial = read_c3d(path)
+        rotated = dataclasses.replace(trial, points=trial.points @ R_new_old.T)
+        write_c3d(path, rotated, overwrite=True)
+    text = (root / "study.toml").read_text()
+    (root / "study_up.toml").write_text(text.replace("[poses]", "[poses]\nlab_up = [0, -1, 0]"))
+    told = load_study(root / "study_up.toml")
+    sensor_cal = pipeline.characterise_sensor(told)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DegenerateGeometryWarning)
+        seg = pipeline.calibrate_segment(told, sensor_cal)
+    assert validation.rotation_error_deg(seg.R_B_S, told.truth()) <= validation.GOALS["R_B_S_error_deg"]
+    np.testing.assert_allclose(seg.up_G, [0, -1, 0], atol=0.01)  # the 0.2° tilt stays in it
+    untold = load_study(root / "study.toml")
+    with pytest.warns(DegenerateGeometryWarning, match="lab_up"):
+        pipeline.calibrate_segment(untold, sensor_cal, lab_vertical="given")
+
+
+def _edit_first_csv(root, edit):
+    csv = sorted(root.glob("sts_*_imu.csv"))[0]
+    table = pd.read_csv(csv)
+    table = edit(table)
+    table.to_csv(csv, index=False, float_format="%.9g")
+    return csv
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.drop(index=range(400, 500)), "not uniform.*rows"),
+    (lambda t: t.assign(**{t.columns[4]: t[t.columns[4]].mask(t.index == 300)}), "non-finite sample"),
+])
+def test_imu_csv_defects_are_named(csv_twin, tmp_path, edit, message):
+    # Dropped rows (a gap in the IMU log) and an empty cell: each a StudyError naming the
+    # file, instead of filters running over a hole or NaN spreading through the trial.
+    root = _copy(csv_twin, tmp_path)
+    csv = _edit_first_csv(root, edit)
+    study = load_study(root / "study.toml")
+    rec = [r for r in study.sit_to_stand if r.csv == csv.resolve()][0]
+    with pytest.raises(StudyError, match=message) as err:
+        pipeline.load_imu(study, rec)
+    assert csv.name in str(err.value)
+
+
+def test_imu_csv_rounded_clock_is_one_rate(csv_twin, tmp_path):
+    # A logger that writes its clock rounded to 0.1 ms from an arbitrary start: the rate
+    # is one rate, within RATE_TOLERANCE, for every file.
+    root = _copy(csv_twin, tmp_path)
+    for k, csv in enumerate(sorted(root.glob("*_imu.csv"))):
+        table = pd.read_csv(csv)
+        table["time_s"] = np.round(table["time_s"] + 12.3456 * k, 4)
+        table.to_csv(csv, index=False, float_format="%.10g")
+    study = load_study(root / "study.toml")
+    rates = [pipeline.load_imu(study, r).rate for r in study.sit_to_stand]
+    assert pipeline.common_rate(rates, "trials") == pytest.approx(rates[0], rel=1e-4)
