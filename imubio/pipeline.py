@@ -450,8 +450,13 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: calibration.S
     """
     imu = load_imu(study, recording)
     accel_spec, gyro_spec = sensor_specs(study)
-    saturated = (sensor.saturation_mask(imu.gyro_raw, gyro_spec.rails).any(axis=1)
-                 | sensor.saturation_mask(imu.accel_raw, accel_spec.rails).any(axis=1))
+    saturated = np.zeros(len(imu.time), dtype=bool)
+    for raw, spec in ((imu.gyro_raw, gyro_spec), (imu.accel_raw, accel_spec)):
+        margin = 0.011 * (spec.rails[1] - spec.rails[0])  # 0.05 V of a 0.25–4.75 V swing
+        saturated |= sensor.saturation_mask(raw, spec.rails, margin_V=margin).any(axis=1)
+        full_swing = 0.8 * spec.full_scale * spec.nominal_sensitivity
+        saturated |= sensor.flat_top_mask(raw, min_run=max(5, int(0.01 * imu.rate)),
+                                          centre=spec.nominal_zero, floor=full_swing).any(axis=1)
     guard = int(round(max(SATURATION_GUARD_S, 1.0 / cutoff_hz) * imu.rate))
     excluded = np.convolve(saturated, np.ones(2 * guard + 1), mode="same") > 0
     # Bridge flagged samples before filtering, so a clipped stretch (or a wild value at a

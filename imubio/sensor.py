@@ -276,6 +276,52 @@ def saturation_mask(
         return (v <= low + margin_V) | (v >= high - margin_V)
 
 
+
+def flat_top_mask(values: np.ndarray, min_run: int = 5, centre: float = 0.0,
+                  floor: float = 0.0) -> np.ndarray:
+    """Flag clipping wherever it happens: runs of one repeated value at a channel's extreme.
+
+    A channel clipped by its amplifier or converter repeats one output code at the
+    largest (or smallest) value of the recording; live signal, with noise, does not
+    repeat its extreme for long. This finds clipping at rails that differ from the
+    datasheet's (a unit's own clamp, a logger's range) without knowing them.
+
+    Parameters
+    ----------
+    values : array_like, shape (N, K)
+        Raw outputs of K channels (any unit).
+    min_run : int, optional
+        Fewest repeated samples that count as clipped.
+    centre, floor : float, optional
+        Only runs at least ``floor`` away from ``centre`` count (e.g. the zero output and
+        80 % of the full-scale output swing): clipping happens near full scale, while a
+        quiet, finely quantised channel may repeat its extreme code anywhere.
+
+    Returns
+    -------
+    ndarray of bool, shape (N, K)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.array([0.1, 0.4, 0.9, 0.9, 0.9, 0.9, 0.9, 0.3, -0.2])[:, None]
+    >>> flat_top_mask(x).ravel().astype(int).tolist()
+    [0, 0, 1, 1, 1, 1, 1, 0, 0]
+    """
+    v = np.atleast_2d(np.asarray(values, dtype=float))
+    out = np.zeros(v.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for k in range(v.shape[1]):  # a loop over channels, not samples
+            col = v[:, k]
+            if not np.isfinite(col).any():
+                continue
+            at_edge = ((col == np.nanmax(col)) | (col == np.nanmin(col))) & (np.abs(col - centre) >= floor)
+            edges = np.flatnonzero(np.diff(np.r_[0, at_edge.astype(np.int8), 0]))
+            for start, stop in zip(edges[::2], edges[1::2]):
+                if stop - start >= min_run:
+                    out[start:stop, k] = True
+    return out
+
 def filter_lag_s(spec: AnalogSensorSpec) -> float:
     """Low-frequency group delay of the sensor's single-pole output filter.
 

@@ -110,3 +110,25 @@ def test_filter_lag_matches_analog_group_delay():
         gd = -np.diff(np.unwrap(np.angle(h)))[0] / np.diff(w)[0]
         assert filter_lag_s(spec) == pytest.approx(gd, rel=1e-4)
     assert filter_lag_s(ADXRS150) == pytest.approx(3.979e-3, abs=1e-6)
+
+
+def test_flat_top_mask_finds_clipping_below_the_datasheet_rails():
+    # A unit that clamps at 4.6 V (datasheet rail 4.75 V): a 12-bit quantised gyro output of
+    # a fast movement. saturation_mask with the datasheet rails misses it; flat_top_mask finds
+    # every clipped sample, and flags nothing in the quiet parts, whose noise (≈ 4 ADC steps)
+    # repeats codes but never for long at full scale.
+    from imubio.sensor import ADXRS150, flat_top_mask, saturation_mask
+
+    rng = np.random.default_rng(90)
+    fs, lsb = 500.0, 5.0 / 4096
+    t = np.arange(0, 4, 1 / fs)
+    true = 2.5 + 2.4 * np.exp(-((t - 2.0) / 0.15) ** 2)  # peaks at 4.9 V
+    noisy = true + rng.normal(scale=0.005, size=t.size)
+    clipped = np.minimum(noisy, 4.6)
+    volts = (np.round(clipped / lsb) * lsb)[:, None]
+    assert not saturation_mask(volts, ADXRS150.rails, margin_V=0.05).any()
+    swing = 0.8 * ADXRS150.full_scale * ADXRS150.nominal_sensitivity
+    mask = flat_top_mask(volts, min_run=5, centre=2.5, floor=swing)[:, 0]
+    expected = noisy >= 4.6
+    assert mask[expected].all()
+    assert not mask[np.abs(t - 2.0) > 0.5].any()
