@@ -20,6 +20,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 STYLE = {
     "figure.figsize": (7.0, 4.2),
     "figure.dpi": 100,
+    "figure.constrained_layout.use": True,
     "savefig.dpi": 150,
     "font.family": "DejaVu Sans",
     "font.size": 9,

@@ -371,9 +371,10 @@ def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCa
                       cutoff_hz: float, g: float = 9.81) -> MarkerKinematics:
     """Thigh orientation, ω_B and COM specific force of one trial from the cluster (03).
 
-    Markers are gap-filled (up to ``max_gap_s``), low-pass filtered (zero-phase
-    Butterworth at ``cutoff_hz``), fitted to the cluster reference frame by frame, and
-    carried to the thigh frame by the link found in the static poses. ω_B follows from
+    Markers are gap-filled (up to ``max_gap_s``), fitted to the cluster reference frame
+    by frame, the cluster's pose (quaternion and origin) is low-pass filtered (zero-phase
+    Butterworth at ``cutoff_hz``) and carried to the thigh frame by the link found in the
+    static poses. ω_B follows from
     the quaternions of R_G_B (the paper's quaternion derivative); the COM's specific
     force from its trajectory, differentiated twice with gravity added along the true
     vertical found in the static poses (``segment_cal.up_G``).
@@ -381,10 +382,16 @@ def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCa
     trial, pts = cluster_points(study, recording)
     gaps = pd.Series(markers.gap_fraction(trial.markers(list(study.segment.cluster))),
                      index=list(study.segment.cluster), name=recording.name)
-    smooth = signals.lowpass_runs(pts, trial.point_rate, cutoff_hz)
-    fit = markers.fit_cluster(smooth, segment_cal.reference_M)
-    R_G_B = fit.R_G_M @ segment_cal.R_M_B
-    com_G = fit.p_G_M + fit.R_G_M @ segment_cal.p_M_com
+    # Fit the cluster frame by frame first (any ≥ 3 visible markers), then low-pass the
+    # cluster's pose: a marker dropping out then changes the fit by noise only, where
+    # filtering each marker's broken trajectory would put filter edges at every gap.
+    fit = markers.fit_cluster(pts, segment_cal.reference_M)
+    q_G_M = rotations.quat_unwrap(rotations.quat_from_matrix(fit.R_G_M))
+    q_G_M = signals.lowpass_runs(q_G_M, trial.point_rate, cutoff_hz)
+    R_G_M = rotations.matrix_from_quat(q_G_M)  # renormalises the filtered quaternions
+    p_G_M = signals.lowpass_runs(fit.p_G_M, trial.point_rate, cutoff_hz)
+    R_G_B = R_G_M @ segment_cal.R_M_B
+    com_G = p_G_M + R_G_M @ segment_cal.p_M_com
     q_G_B = rotations.quat_unwrap(rotations.quat_from_matrix(R_G_B))
     omega_B = kinematics.angular_velocity(q_G_B, trial.point_rate, frame="body")
     f_com_B = kinematics.specific_force_from_trajectory(com_G, R_G_B, trial.point_rate, g=g,

@@ -980,13 +980,30 @@ def _truth(config, geo, unit, tape, recs):
 
 # ----------------------------------------------------------------------------- public
 
+#: First line of every study file the twin writes; marks a folder as the twin's own.
+_TWIN_STUDY_HEADER = "# Study file of the imubio digital twin"
+
+
+def _check_writable_twin_folder(out: Path) -> None:
+    """Refuse to write into a folder of someone's files (anything but a twin dataset)."""
+    if not out.exists() or not any(out.iterdir()):
+        return
+    study = out / "study.toml"
+    if study.is_file() and study.read_text(encoding="utf-8", errors="replace").startswith(_TWIN_STUDY_HEADER):
+        return
+    raise ImubioError(f"{out} already holds files that imubio generate did not write; refusing to "
+                      "overwrite them. Give an empty or new folder with --out")
+
+
 def generate(out_dir, config: TwinConfig = TwinConfig(), progress: bool = True) -> list[Path]:
     """Simulate the whole study and write it to ``out_dir`` (byte-identical on rerun).
 
     Parameters
     ----------
     out_dir : path-like
-        Output folder (created if missing); existing files of the same names are replaced.
+        Output folder (created if missing). A folder that already holds files is written
+        into only when it is a twin dataset itself (its ``study.toml`` was written by this
+        function): a lab's own data are never overwritten.
     config : TwinConfig
         The twin's knobs; the default builds the committed ``data/``.
     progress : bool
@@ -1008,6 +1025,7 @@ def generate(out_dir, config: TwinConfig = TwinConfig(), progress: bool = True) 
     ['sts_natural_1.c3d', 'sts_fast_1.c3d']
     """
     out = Path(out_dir)
+    _check_writable_twin_folder(out)
     (out / "truth").mkdir(parents=True, exist_ok=True)
     geo = _geometry(config)
     unit = _draw_unit(config, _rng(config, "sensor unit"))

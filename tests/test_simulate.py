@@ -348,3 +348,17 @@ def test_pose_gravity_in_B_matches_markers(study_dir):
         angle = np.degrees(np.arccos(np.clip(f_G.dot(up_G) / np.linalg.norm(f_G), -1, 1)))
         assert angle < 0.2, (f, angle)
         assert abs(np.linalg.norm(f_S) - G) < 0.05
+
+
+def test_generate_refuses_a_folder_of_someone_elses_files(tmp_path):
+    # A lab's folder with its own files must never be written into by `imubio generate`.
+    from imubio.errors import ImubioError
+    from imubio.simulate import TwinConfig, generate
+
+    own = tmp_path / "lab"
+    own.mkdir()
+    (own / "study.toml").write_text("name = 'our lab'\n")
+    (own / "pose_1.c3d").write_bytes(b"ours")
+    with pytest.raises(ImubioError, match="refusing to overwrite"):
+        generate(own, TwinConfig.small(), progress=False)
+    assert (own / "pose_1.c3d").read_bytes() == b"ours"
