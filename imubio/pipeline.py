@@ -62,7 +62,24 @@ class ImuSignals:
 
 
 def load_imu(study: Study, recording: Recording) -> ImuSignals:
-    """Read the IMU channels of ``recording`` (C3D analog channels or a CSV file)."""
+    """Read the IMU channels of ``recording`` (C3D analog channels or a CSV file).
+
+    Raises
+    ------
+    StudyError
+        A CSV time column that does not increase or has uneven steps (a gap, jitter), or
+        an empty / non-finite sample in any IMU channel (names file, channel and time).
+    LabelError
+        A channel the study names is not in the file (lists those it has).
+
+    Examples
+    --------
+    >>> from imubio.study import load_study
+    >>> study = load_study()
+    >>> imu = load_imu(study, study.poses[0])
+    >>> imu.rate, imu.accel_raw.shape[1], imu.gyro_raw.shape[1]
+    (500.0, 3, 3)
+    """
     labels = list(study.imu.accel_channels) + list(study.imu.gyro_channels)
     if study.imu.source == "c3d":
         trial = read_c3d(recording.c3d)
@@ -135,6 +152,13 @@ def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt
     Several characterisation files are joined end to end; each must hold its own
     rests and turns. ``accel_method`` is passed to ``calibration.accel_six_position``
     (``"paper"``, ``"six_position"`` or the default ``"tilt_robust"``).
+
+    Examples
+    --------
+    >>> from imubio.study import load_study
+    >>> cal = characterise_sensor(load_study())
+    >>> len(cal.turns), cal.summary().shape[0]
+    (3, 3)
     """
     parts = [load_imu(study, rec) for rec in study.characterisation]
     rate = common_rate([p.rate for p in parts], "characterisation files")
@@ -255,6 +279,14 @@ def calibrate_segment(study: Study, sensor_cal: calibration.SensorCalibration,
     DegenerateGeometryWarning
         A pose leaves a residual above ``POSE_RESIDUAL_WARN_DEG``: far more than noise,
         so the lab's up axis, the marker labels or that pose is wrong.
+
+    Examples
+    --------
+    >>> from imubio.study import load_study
+    >>> study = load_study()
+    >>> seg = calibrate_segment(study, characterise_sensor(study))
+    >>> seg.lab_vertical, bool(abs(np.linalg.det(seg.R_B_S) - 1) < 1e-12)
+    ('estimate', True)
     """
     f_S, up_B, clusters, frames = pose_measurements(study, sensor_cal, g=g)
     use = list(range(len(f_S))) if poses is None else list(poses)
