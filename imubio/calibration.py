@@ -500,8 +500,24 @@ def find_rests(
 # --------------------------------------------------------------------------------------
 # accelerometer
 # --------------------------------------------------------------------------------------
+class _SensitivityMatrix:
+    """Per-channel sensitivity and sensitive axis of a model whose rows are ``K``."""
+
+    K: np.ndarray
+
+    @property
+    def sensitivity(self) -> np.ndarray:
+        """Sensitivity along each channel's sensitive axis, shape (3,) [V per SI unit]."""
+        return np.linalg.norm(self.K, axis=1)
+
+    @property
+    def axes_S(self) -> np.ndarray:
+        """Unit sensitive axes in S, one per row, shape (3, 3)."""
+        return self.K / self.sensitivity[:, None]
+
+
 @dataclass(frozen=True)
-class AccelCalibration:
+class AccelCalibration(_SensitivityMatrix):
     """Accelerometer model ``volts = zero_V + K @ f_S``.
 
     Attributes
@@ -528,16 +544,6 @@ class AccelCalibration:
     method: str
     R_S_H: np.ndarray
     residuals_V: np.ndarray
-
-    @property
-    def sensitivity(self) -> np.ndarray:
-        """Sensitivity along each channel's sensitive axis, shape (3,) [V/(m/s²)]."""
-        return np.linalg.norm(self.K, axis=1)
-
-    @property
-    def axes_S(self) -> np.ndarray:
-        """Unit sensitive axes in S, one per row, shape (3, 3)."""
-        return self.K / self.sensitivity[:, None]
 
     def apply(self, volts: np.ndarray) -> np.ndarray:
         """Specific force in S from accelerometer volts.
@@ -821,7 +827,7 @@ def gyro_bias(
 
 
 @dataclass(frozen=True)
-class GyroCalibration:
+class GyroCalibration(_SensitivityMatrix):
     """Gyro model ``volts = bias_V + K @ omega_S + G @ f_S``.
 
     Attributes
@@ -846,16 +852,6 @@ class GyroCalibration:
     K: np.ndarray
     reference_axes_S: np.ndarray = field(default_factory=lambda: np.eye(3))
     turn_axes_S: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-
-    @property
-    def sensitivity(self) -> np.ndarray:
-        """Sensitivity along each gyro's sensitive axis, shape (3,) [V/(rad/s)]."""
-        return np.linalg.norm(self.K, axis=1)
-
-    @property
-    def axes_S(self) -> np.ndarray:
-        """Unit gyro sensitive axes in S, one per row, shape (3, 3)."""
-        return self.K / self.sensitivity[:, None]
 
     def misalignment_deg(self) -> np.ndarray:
         """Angle between each gyro axis and the corresponding accelerometer axis, (3,) [deg]."""
