@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 
 import matplotlib.pyplot as plt
+import numpy as np
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
@@ -123,3 +124,44 @@ def show(fig, name: str, folder: str | os.PathLike | None = None,
     if get_ipython is not None and get_ipython() is not None:
         display(fig)
     plt.close(fig)
+
+
+def fig3(comparison, quantity: str, segment_name: str = "segment"):
+    """The paper's Fig. 3 for one trial: (a) COM specific force or (b) angular velocity.
+
+    Three panels (x, y, z of the segment frame B), the inertial sensor solid and the
+    markers dashed, samples where a sensor sat at its rail shaded.
+
+    Parameters
+    ----------
+    comparison : imubio.pipeline.TrialComparison
+        One trial, IMU and markers on common times.
+    quantity : {"a", "b"}
+        ``"a"``: specific force at the COM [m/s²]; ``"b"``: angular velocity [°/s].
+    segment_name : str
+        For the title (the study's ``segment.name``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    c = comparison
+    if quantity == "a":
+        imu, mark, unit, scale, label = c.f_imu_B, c.f_markers_B, "m/s²", 1.0, "specific force at the COM"
+    elif quantity == "b":
+        imu, mark, unit, scale, label = (c.omega_imu_B, c.omega_markers_B, "°/s", np.degrees(1.0),
+                                         "angular velocity")
+    else:
+        raise ValueError(f"quantity is {quantity!r}; use 'a' (specific force) or 'b' (angular velocity)")
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.0, 5.0))
+    for k, ax in enumerate(axes):
+        ax.plot(c.time, imu[:, k] * scale, color=COLOURS["imu"], label="inertial sensor")
+        ax.plot(c.time, mark[:, k] * scale, "--", color=COLOURS["markers"], label="markers")
+        if c.saturated.any():
+            ax.fill_between(c.time, 0, 1, where=c.saturated, transform=ax.get_xaxis_transform(),
+                            color="#f6d7a7", lw=0, label="sensor saturated")
+        ax.set_ylabel(f"{'xyz'[k]}_B [{unit}]")
+    axes[0].legend(ncol=3, fontsize=7, loc="upper left")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"Fig. 3{quantity}: {label} of the {segment_name} — {c.name}")
+    return fig
