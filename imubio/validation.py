@@ -147,3 +147,32 @@ def is_natural_trial(truth: dict, name: str) -> bool:
     """Whether the twin's trial ``name`` is a natural-speed one (by its true rise time)."""
     rise = truth["trials"][name]["rise_time_s"]
     return NATURAL_RISE_S[0] <= rise <= NATURAL_RISE_S[1]
+
+
+def marker_omega_errors(study, marker_trials) -> pd.DataFrame:
+    """RMSE of the markers' ω_B against the twin's true ω_B, per trial [°/s].
+
+    Columns: per axis and over all three axes together; ``natural`` marks the
+    natural-speed trials (the goal's population).
+    """
+    rows = []
+    for rec, mk in zip(study.sit_to_stand, marker_trials):
+        true = true_omega_at(truth_series(study.truth_series_path(rec)), mk.time)
+        ok = np.isfinite(true).all(1) & np.isfinite(mk.omega_B).all(1)
+        err = np.degrees(mk.omega_B[ok] - true[ok])
+        rms = np.sqrt((err ** 2).mean(axis=0))
+        rows.append({"trial": mk.name, "x [°/s]": rms[0], "y [°/s]": rms[1], "z [°/s]": rms[2],
+                     "all axes [°/s]": float(np.sqrt((err ** 2).mean())),
+                     "natural": is_natural_trial(study.truth(), mk.name)})
+    return pd.DataFrame(rows).set_index("trial")
+
+
+def saturation_check(study, comparisons) -> pd.DataFrame:
+    """Per trial: truly saturated gyro samples, how many were missed, how many entered the metrics."""
+    rows = []
+    for rec, c in zip(study.sit_to_stand, comparisons):
+        true_sat = truth_series(study.truth_series_path(rec))["gyro_saturated"].to_numpy() > 0
+        rows.append({"trial": c.name, "truly saturated": int(true_sat.sum()),
+                     "flagged": int(c.saturated.sum()), "missed": int((true_sat & ~c.saturated).sum()),
+                     "in the metrics": int((true_sat & c.used).sum())})
+    return pd.DataFrame(rows).set_index("trial")
