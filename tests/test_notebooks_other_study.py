@@ -192,7 +192,8 @@ def test_notebooks_run_and_validate_on_other_study(other_study, tmp_path, monkey
             assert "skipped" not in text, f"{name}: validation skipped on a study with truth:\n{text}"
             # the goals table was shown (the truth branch ran) and every goal passed
             assert "figure of merit" in text and "pass" in text, f"{name}:\n{text}"
-            assert "False" not in text, f"{name}: a goal failed:\n{text}"
+            goals = text[text.index("figure of merit"):]  # the goals table, last in the cell
+            assert "False" not in goals, f"{name}: a goal failed:\n{text}"
 
     written = {p.name for p in figures_dir.glob("*.png")}
     for fig in ("fig_char_recording", "fig_five_pose_gravity", "fig_marker_omega",
