@@ -15,11 +15,15 @@ labs (``c3d`` 0.6.0 raises AssertionError on the Optotrak sample of the test
 suite). The data section is then read in one vectorised call, about two
 orders of magnitude faster than iterating frames (see ``benchmarks/bench_c3d.py``).
 
-Writing. :func:`write_c3d` writes Intel-format float files with explicit
-ANALOG:SCALE (1), ANALOG:OFFSET (0), ANALOG:GEN_SCALE (1), UNITS, LABELS and
-DESCRIPTIONS, which both ``ezc3d`` and ``c3d`` read back with the same values;
-the bytes depend only on the trial (no timestamps), so a dataset regenerates
-byte for byte.
+Writing. :func:`write_c3d` builds the file with ``c3d.Writer`` (Intel, float
+storage) and sets ANALOG:SCALE (1), ANALOG:OFFSET (0), ANALOG:GEN_SCALE (1),
+UNITS, LABELS and DESCRIPTIONS explicitly (left to itself the Writer writes
+empty SCALE/OFFSET, on which ezc3d fails), so both ``ezc3d`` and ``c3d`` read
+the file back with the same values. The bytes depend only on the trial (no
+timestamps), so a dataset regenerates byte for byte. The few trials
+``c3d.Writer`` 0.6.0 cannot write (no frames; rates whose float32 ratio is not
+exact) are encoded by :func:`_encode_c3d`, which also makes the processor
+formats and malformed variants the tests need.
 """
 
 from __future__ import annotations
@@ -932,30 +936,10 @@ class _ParamWriter:
         return section.ljust(512 * n_blocks, b"\x00")
 
 
-def _encode_c3d(
-    trial: Trial,
-    *,
-    units: str = "mm",
-    processor: int = PROCESSOR_INTEL,
-    integer_scale: float | None = None,
-    analog_scale: np.ndarray | None = None,
-    analog_offset: np.ndarray | None = None,
-    analog_unsigned: bool = False,
-    params_hook: Callable[[_ParamWriter], None] | None = None,
-) -> bytes:
-    """The bytes of a C3D file holding ``trial``.
-
-    ``write_c3d`` uses the defaults (Intel, float storage, ANALOG:SCALE 1,
-    OFFSET 0). The other options produce the DEC/SGI processor formats,
-    integer storage (``integer_scale`` = POINT:SCALE, with ``analog_scale`` /
-    ``analog_offset`` giving the ADC coding, ``analog_unsigned`` for
-    ANALOG:FORMAT UNSIGNED) and edited parameters
-    (``params_hook``), which the tests use to build the variants met in the wild.
-    """
+def _check_writable(trial: Trial, units: str) -> tuple[int, int, int, int]:
+    """Validate ``trial`` for writing; (frames, points, analog channels, analog samples per frame)."""
     if units not in ("mm", "m"):
         raise C3DError(f"units={units!r}; write_c3d writes POINT:UNITS 'mm' or 'm'")
-    codec = _Codec(processor)
-    e = codec.endian
     n_frames, n_points = trial.points.shape[:2]
     n_samples, n_analog = trial.analogs.shape
     if not (math.isfinite(trial.point_rate) and trial.point_rate > 0):
@@ -984,6 +968,34 @@ def _encode_c3d(
                        f"{_MAX_LABELS} of each")
     if trial.first_frame < 1:
         raise C3DError(f"first_frame is {trial.first_frame}; C3D frames are numbered from 1")
+    return n_frames, n_points, n_analog, apf
+
+
+def _encode_c3d(
+    trial: Trial,
+    *,
+    units: str = "mm",
+    processor: int = PROCESSOR_INTEL,
+    integer_scale: float | None = None,
+    analog_scale: np.ndarray | None = None,
+    analog_offset: np.ndarray | None = None,
+    analog_unsigned: bool = False,
+    params_hook: Callable[[_ParamWriter], None] | None = None,
+) -> bytes:
+    """The bytes of a C3D file holding ``trial``.
+
+    The defaults (Intel, float storage, ANALOG:SCALE 1, OFFSET 0) give the
+    file :func:`write_c3d` writes with ``c3d.Writer``, with the same data
+    section; ``write_c3d`` uses this encoder only for trials the Writer cannot
+    write (see :func:`_writer_supports`). The other options produce the DEC/SGI processor formats,
+    integer storage (``integer_scale`` = POINT:SCALE, with ``analog_scale`` /
+    ``analog_offset`` giving the ADC coding, ``analog_unsigned`` for
+    ANALOG:FORMAT UNSIGNED) and edited parameters
+    (``params_hook``), which the tests use to build the variants met in the wild.
+    """
+    n_frames, n_points, n_analog, apf = _check_writable(trial, units)
+    codec = _Codec(processor)
+    e = codec.endian
     is_float = integer_scale is None
     unit_per_m = 1000.0 if units == "mm" else 1.0
     point_scale = -1.0 if is_float else float(integer_scale)
@@ -1084,11 +1096,134 @@ def _encode_c3d(
         data = codec.float_bytes(frame.ravel())
     else:  # 16-bit words; unsigned analog codes share the bit patterns of int16
         data = codec.int_bytes(frame.ravel().astype(np.int64) & 0xFFFF, 2, unsigned=True)
-    if n_frames <= 65535:
+    if n_frames < 65535:
         data = data.ljust(-(-len(data) // 512) * 512, b"\x00")
     # else: no padding; ezc3d 1.7 counts frames to the end of the file when
-    # the header frame range is saturated, and would read padding as frames
+    # the frame count reaches the 16-bit range (65535 included), and would
+    # read padding as frames
     return bytes(head) + section + data
+
+
+def _set_strings(group, name: str, desc: str, values: Sequence[str]) -> None:
+    """A string-array parameter (dims: width, count) on a ``c3d.Writer`` group.
+
+    Padded to the widest value in UTF-8 bytes. ``c3d.Writer.set_point_labels``
+    is not used: it pads by characters (wrong dims for non-ASCII labels) and
+    raises ValueError on an empty list (zero markers or channels).
+    """
+    enc = [v.encode("utf-8") for v in values]
+    width = max([len(b) for b in enc] + [1])
+    if width > 255:
+        raise C3DError(f"a label or unit is {width} bytes long; C3D allows at most 255")
+    text = "".join(v + " " * (width - len(b)) for v, b in zip(values, enc))
+    group.set_str(name, desc, text, width, len(values))
+
+
+def _writer_supports(trial: Trial, n_frames: int, apf: int) -> bool:
+    """Whether ``c3d.Writer`` (0.6.0) can write this trial.
+
+    It cannot write a file without frames (RuntimeError "Attempted to write
+    empty file"), and it asserts that the float32 ANALOG:RATE divided by the
+    float32 POINT:RATE is exactly the samples per frame, which fails for rates
+    such as 59.94 Hz x 5 (AssertionError "inconsistent analog rate").
+    """
+    if n_frames == 0:
+        return False
+    f_point = float(np.float32(trial.point_rate))
+    return float(np.float32(apf * f_point)) / f_point == apf
+
+
+def _encode_with_c3d_writer(trial: Trial, units: str = "mm") -> bytes:
+    """The bytes of a C3D file holding ``trial``, written by ``c3d.Writer``.
+
+    Intel, float storage (POINT:SCALE -1), ANALOG:SCALE 1, OFFSET 0,
+    GEN_SCALE 1 set explicitly (left to itself the Writer writes empty
+    SCALE/OFFSET, which ezc3d cannot read). The first frame is given to the
+    Writer pre-compensated for its misreading of TRIAL:ACTUAL_START_FIELD
+    (wrong by one per 65535 frames otherwise). Two corrections are applied
+    to the Writer's output: it reuses one buffer for every frame's points, so an
+    invalid point would carry the previous frame's coordinates (here set to
+    0), and it pads the data section to a 512-byte block also when the frame
+    count reaches the 16-bit range (>= 65535), where ezc3d counts frames to
+    the end of the file (here the padding is cut, as :func:`_encode_c3d` does).
+    Trials it cannot write (see :func:`_writer_supports`) go to
+    :func:`_encode_c3d`.
+    """
+    import c3d
+    from io import BytesIO
+
+    n_frames, n_points, n_analog, apf = _check_writable(trial, units)
+    if not _writer_supports(trial, n_frames, apf):
+        return _encode_c3d(trial, units=units)
+    unit_per_m = 1000.0 if units == "mm" else 1.0
+
+    w = c3d.Writer(point_rate=trial.point_rate,
+                   analog_rate=apf * float(np.float32(trial.point_rate)),
+                   point_scale=-1.0, point_units=units, gen_scale=1.0)
+    _set_strings(w.point_group, "LABELS", "Point labels", trial.point_labels)
+    _set_strings(w.point_group, "DESCRIPTIONS", "Point descriptions", [""] * n_points)
+    w.set_analog_general_scale(1.0)
+    w.set_analog_scales(np.ones(n_analog))
+    w.set_analog_offsets(np.zeros(n_analog, dtype=int))
+    _set_strings(w.analog_group, "UNITS", "Analog units", trial.analog_units)
+    _set_strings(w.analog_group, "LABELS", "Analog labels", trial.analog_labels)
+    _set_strings(w.analog_group, "DESCRIPTIONS", "Analog descriptions", [""] * n_analog)
+    # Writer.write() re-reads the first frame from TRIAL:ACTUAL_START_FIELD as
+    # word0 + 65535 * word1 (c3d 0.6.0; the words are the low and high halves, so
+    # 65536) and stores it again: give it words that decode to first_frame that way
+    first = trial.first_frame
+    w.set_start_frame(first)
+    w.trial_group.set("ACTUAL_START_FIELD", "Actual start frame", 2, None,
+                      struct.pack("<2H", first % 65535, first // 65535), 2)
+    if trial.events:
+        labels = [lab for lab, _ in trial.events]
+        times = np.array([[0.0, t] for _, t in trial.events], dtype="<f4")  # (minutes, seconds)
+        g = w.add_group(w.numeric_key_next, "EVENT", "Events")
+        g.add("USED", "Number of events", 2, "<h", len(labels))
+        _set_strings(g, "CONTEXTS", "Event contexts", [""] * len(labels))
+        _set_strings(g, "LABELS", "Event labels", labels)
+        _set_strings(g, "DESCRIPTIONS", "Event descriptions", [""] * len(labels))
+        g.add("TIMES", "Event times (minutes, seconds)", 4, None, times.tobytes(), 2, len(labels))
+    if trial.manufacturer:
+        g = w.add_group(w.numeric_key_next, "MANUFACTURER", "Manufacturer")
+        g.add_str("COMPANY", "Company or system", trial.manufacturer,
+                  len(trial.manufacturer.encode("utf-8")))
+
+    # frames: points (M, 5) = x, y, z, residual, cameras; analog (C, samples per frame)
+    pts = trial.points * unit_per_m
+    invalid = ~np.isfinite(pts).all(axis=2)
+    p5 = np.zeros((n_frames, n_points, 5))
+    p5[..., :3] = np.where(invalid[..., None], 0.0, pts)
+    p5[..., 3] = np.where(invalid, -1.0, 0.0)
+    if n_analog:
+        an = trial.analogs.reshape(n_frames, apf, n_analog).transpose(0, 2, 1)
+    else:
+        an = np.zeros((n_frames, 0, apf))
+    # an (N, 2) object array: add_frames calls np.array(frames, dtype=object), which
+    # would merge a list of (points, analog) pairs into one numeric array (and reject
+    # it) whenever the point and analog blocks have the same shape
+    frames = np.empty((n_frames, 2), dtype=object)
+    for k in range(n_frames):
+        frames[k, 0] = p5[k]
+        frames[k, 1] = an[k]
+    w.add_frames(frames)
+
+    buf = BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "No point/analog data found in file."
+        w.write(buf)
+    blob = bytearray(buf.getvalue())
+
+    start = 512 * (struct.unpack_from("<H", blob, 16)[0] - 1)
+    wpf = 4 * n_points + n_analog * apf
+    words = np.frombuffer(blob, dtype="<f4", count=n_frames * wpf, offset=start).reshape(n_frames, wpf)
+    rows, cols = np.nonzero(invalid)
+    for j in range(3):
+        words[rows, 4 * cols + j] = 0.0
+    del words  # release the view before resizing the buffer
+    if n_frames >= 65535:
+        del blob[start + 4 * n_frames * wpf:]
+    return bytes(blob)
 
 
 def write_c3d(path: str | os.PathLike, trial: Trial, *, units: str = "mm",
@@ -1122,7 +1257,8 @@ def write_c3d(path: str | os.PathLike, trial: Trial, *, units: str = "mm",
     -----
     NaN marker samples are stored as invalid (residual word -1, coordinates 0)
     and read back as NaN. ANALOG:SCALE = 1, OFFSET = 0, GEN_SCALE = 1, so the
-    stored float32 is the physical value. Read back, values equal the
+    stored float32 is the physical value. The file is built by ``c3d.Writer``
+    (see :func:`_encode_with_c3d_writer` for the quirks worked around). Read back, values equal the
     trial's within float32 precision (relative 6e-8, plus the mm→m rounding).
     No timestamps: the same trial gives the same bytes.
 
@@ -1145,7 +1281,7 @@ def write_c3d(path: str | os.PathLike, trial: Trial, *, units: str = "mm",
         raise C3DError(f"{path}: file exists; pass overwrite=True to replace it")
     if not path.parent.is_dir():
         raise C3DError(f"{path}: folder {path.parent} does not exist")
-    blob = _encode_c3d(trial, units=units)
+    blob = _encode_with_c3d_writer(trial, units=units)
     tmp = path.with_name(path.name + ".part")
     tmp.write_bytes(blob)
     os.replace(tmp, path)

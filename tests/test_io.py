@@ -162,6 +162,80 @@ def test_write_is_deterministic_bytes(tmp_path):
     assert a == b and len(a) % 512 == 0
 
 
+def test_written_analog_scale_offset_one_per_channel_in_ezc3d(tmp_path):
+    # c3d.Writer left to itself writes empty ANALOG:SCALE / OFFSET, which ezc3d cannot read
+    trial = make_trial(np.random.default_rng(30), c=6)
+    e = ezc3d.c3d(str(write_c3d(tmp_path / "s.c3d", trial)))
+    an = e["parameters"]["ANALOG"]
+    assert np.array_equal(an["SCALE"]["value"], np.ones(6))
+    assert np.array_equal(an["OFFSET"]["value"], np.zeros(6))
+    assert np.array_equal(an["GEN_SCALE"]["value"], [1.0])
+    assert [u.strip() for u in an["UNITS"]["value"]] == ["V"] * 6
+    assert [u.strip() for u in an["LABELS"]["value"]] == trial.analog_labels
+
+
+def test_write_invalid_points_stored_as_residual_minus_one_and_zero(tmp_path):
+    # c3d.Writer reuses one point buffer: an invalid marker would keep the previous frame's xyz
+    trial = make_trial(np.random.default_rng(31), n=20, m=2, c=1, gap=0.0)
+    trial.points[5:9, 1] = np.nan
+    blob = write_c3d(tmp_path / "g.c3d", trial).read_bytes()
+    start = (struct.unpack_from("<H", blob, 16)[0] - 1) * 512
+    words = np.frombuffer(blob, "<f4", count=20 * (8 + 5), offset=start).reshape(20, 13)
+    np.testing.assert_array_equal(words[5:9, 4:8], np.tile([0.0, 0.0, 0.0, -1.0], (4, 1)))
+    assert (words[:5, 7] == 0).all() and (words[9:, 7] == 0).all()
+
+
+def test_write_point_and_analog_blocks_of_equal_shape(tmp_path):
+    # 4 markers x 5 words and 4 channels x 5 samples: c3d.Writer.add_frames would merge
+    # a list of (points, analog) pairs into one array and reject it
+    trial = make_trial(np.random.default_rng(32), m=4, c=4, apf=5)
+    path = write_c3d(tmp_path / "q.c3d", trial)
+    np.testing.assert_allclose(read_c3d(path).analogs, trial.analogs, rtol=1e-7)
+    np.testing.assert_allclose(ezc3d_read(path, 1e-3)[2], trial.analogs, rtol=1e-7)
+
+
+def test_write_first_frame_beyond_16_bits_and_unicode_labels(tmp_path):
+    trial = make_trial(np.random.default_rng(33), first_frame=70_000)
+    trial.point_labels = ["Épaule", "Hüfte", "膝", "MARKER_3_LONGLABEL"]
+    path = write_c3d(tmp_path / "f.c3d", trial)
+    back = read_c3d(path)
+    assert back.first_frame == 70_000 and back.point_labels == trial.point_labels
+    np.testing.assert_allclose(back.points, trial.points, atol=ATOL_M)
+    ez_pts, _, _, e = ezc3d_read(path, 1e-3)
+    np.testing.assert_allclose(ez_pts, trial.points, atol=ATOL_M)
+    assert [s.strip() for s in e["parameters"]["POINT"]["LABELS"]["value"]] == trial.point_labels
+
+
+def test_write_exactly_65535_frames_read_by_ezc3d(tmp_path):
+    trial = make_trial(np.random.default_rng(34), n=65_535, m=1, c=1, apf=1)
+    path = write_c3d(tmp_path / "n.c3d", trial)
+    assert read_c3d(path).points.shape == (65_535, 1, 3)
+    ez_pts, _, ez_an, _ = ezc3d_read(path, 1e-3)  # ezc3d counts to the end: no padding frame
+    assert ez_pts.shape == trial.points.shape and ez_an.shape == trial.analogs.shape
+
+
+def test_write_trials_c3d_writer_cannot_write(tmp_path):
+    # no frames, and a rate whose float32 ANALOG:RATE / POINT:RATE is not exactly 5
+    empty = Trial(np.zeros((0, 2, 3)), ["A", "B"], 100.0, np.zeros((0, 1)), ["X"], ["V"], 500.0)
+    back = read_c3d(write_c3d(tmp_path / "e.c3d", empty))
+    assert back.points.shape == (0, 2, 3) and back.analogs.shape == (0, 1)
+    ntsc = make_trial(np.random.default_rng(35), point_rate=59.94)
+    path = write_c3d(tmp_path / "ntsc.c3d", ntsc)
+    back = read_c3d(path)
+    np.testing.assert_allclose(back.points, ntsc.points, atol=ATOL_M)
+    np.testing.assert_allclose(ezc3d_read(path, 1e-3)[0], ntsc.points, atol=ATOL_M)
+    assert back.point_rate == pytest.approx(59.94) and back.analog_rate == pytest.approx(299.7)
+
+
+def test_write_11000_frames_is_fast_and_deterministic(tmp_path):
+    rng = np.random.default_rng(36)
+    trial = make_trial(rng, n=11_000, m=20, c=6, apf=5, gap=0.05)
+    t0 = time.perf_counter()
+    a = write_c3d(tmp_path / "a.c3d", trial).read_bytes()
+    assert time.perf_counter() - t0 < 3.0
+    assert a == write_c3d(tmp_path / "b.c3d", trial).read_bytes()
+
+
 def test_write_refuses_overwrite(tmp_path):
     trial = make_trial(np.random.default_rng(6))
     path = write_c3d(tmp_path / "x.c3d", trial)
