@@ -13,7 +13,6 @@ from __future__ import annotations
 import struct
 import time
 import warnings
-from pathlib import Path
 
 import c3d
 import ezc3d
