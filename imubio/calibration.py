@@ -40,6 +40,7 @@ import pandas as pd
 
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, SaturationWarning
 from imubio.sensor import ADXL203, ADXRS150, STANDARD_GRAVITY, AnalogSensorSpec, saturation_mask
+from imubio.signals import true_runs
 
 __all__ = [
     "RotationFit",
@@ -405,11 +406,6 @@ def _moving_std(x: np.ndarray, w: int) -> np.ndarray:
     return out
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)))
-
-
 def find_rests(
     acc_V: np.ndarray,
     gyro_V: np.ndarray,
@@ -488,7 +484,7 @@ def find_rests(
     static = np.all(sd <= threshold_factor * floor, axis=1)
     trim = int(round(trim_s * fs))
     min_len = int(np.ceil(min_duration_s * fs))
-    cands = [(a + trim, b - trim) for a, b in _runs(static) if (b - trim) - (a + trim) >= min_len]
+    cands = [(a + trim, b - trim) for a, b in zip(*true_runs(static)) if (b - trim) - (a + trim) >= min_len]
     if not cands:
         return []
     med = np.array([np.median(gyr[a:b], axis=0) for a, b in cands])

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import interpolate
 
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError
+from imubio.signals import true_runs
 
 __all__ = [
     "ClusterFit",
@@ -372,9 +373,7 @@ def fill_gaps(x: ArrayLike, fs: float, max_gap_s: float) -> NDArray[np.float64]:
         ok = ~miss
         if ok.sum() < 2:
             continue
-        edges = np.diff(np.concatenate([[0], miss.astype(np.int8), [0]]))
-        starts = np.flatnonzero(edges == 1)
-        stops = np.flatnonzero(edges == -1)  # exclusive
+        starts, stops = true_runs(miss)  # stops exclusive
         keep = (starts > 0) & (stops < n) & (stops - starts <= max_n)
         if not keep.any():
             continue

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imubio.errors import DegenerateInputError, StudyError
+from imubio.signals import true_runs
 
 __all__ = [
     "STANDARD_GRAVITY",
@@ -316,8 +317,7 @@ def flat_top_mask(values: np.ndarray, min_run: int = 5, centre: float = 0.0,
             if not np.isfinite(col).any():
                 continue
             at_edge = ((col == np.nanmax(col)) | (col == np.nanmin(col))) & (np.abs(col - centre) >= floor)
-            edges = np.flatnonzero(np.diff(np.r_[0, at_edge.astype(np.int8), 0]))
-            for start, stop in zip(edges[::2], edges[1::2]):
+            for start, stop in zip(*true_runs(at_edge)):
                 if stop - start >= min_run:
                     out[start:stop, k] = True
     return out

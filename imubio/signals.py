@@ -123,6 +123,21 @@ def lowpass(
     return signal.sosfiltfilt(sos, x, axis=0)
 
 
+def true_runs(mask: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Start and stop (exclusive) indices of each run of True in a 1-D boolean mask.
+
+    The one place the suite finds stretches: gaps, rests, clipped runs, gap-free runs.
+
+    Examples
+    --------
+    >>> starts, stops = true_runs([0, 1, 1, 0, 1])
+    >>> starts.tolist(), stops.tolist()
+    ([1, 4], [3, 5])
+    """
+    edges = np.diff(np.concatenate([[0], np.asarray(mask, dtype=bool).astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
 def lowpass_runs(x: ArrayLike, fs: float, cutoff: float, order: int = 2) -> NDArray[np.float64]:
     """:func:`lowpass` for data with gaps: each gap-free stretch of each column on its own.
 
@@ -157,9 +172,7 @@ def lowpass_runs(x: ArrayLike, fs: float, cutoff: float, order: int = 2) -> NDAr
     sos = _butter_sos(_check_fs(fs), cutoff, order, True)
     padlen = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
     for j in range(flat.shape[1]):  # loops over channels and gaps, never over samples
-        finite = np.isfinite(flat[:, j])
-        edges = np.flatnonzero(np.diff(np.r_[0, finite.astype(np.int8), 0]))
-        for start, stop in zip(edges[::2], edges[1::2]):
+        for start, stop in zip(*true_runs(np.isfinite(flat[:, j]))):
             if stop - start > padlen:
                 out[start:stop, j] = signal.sosfiltfilt(sos, flat[start:stop, j])
     return out.reshape(x.shape)
