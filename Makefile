@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: reproduce test lint test-browser lab book bench wheel clean-venv
+.PHONY: reproduce test test-slow lint test-browser lab book bench wheel clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -17,8 +17,14 @@ reproduce: $(STAMP)
 	$(BIN)/python -m imubio reproduce
 	$(BIN)/python -m imubio.headline
 
+# Unit tests, doctests and nbval over every notebook (strict); the slow ones apart (below).
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not slow"
+
+# What `make test` leaves out: runs that execute notebooks into a folder, the wheel in a fresh
+# venv, OpenSim's reader and IK on the export. .ci/run runs it after `make test`.
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -m slow
 
 # ruff over the library, tests, benchmarks and notebooks (rules in pyproject.toml); part of `make test`.
 lint: $(STAMP)

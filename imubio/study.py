@@ -23,6 +23,7 @@ from __future__ import annotations
 import difflib
 import json
 import os
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,7 +43,10 @@ _LAYOUT_KEYS = ("header_rows", "time_column", "time_unit", "rate_hz", "index_col
 #: are sub-tables describing a CSV file).
 KEYS = {
     "": ("name", "ground_truth", "segment", "optical", "imu", "characterisation", "noise", "poses",
-         "sit_to_stand", "trials", "filters", "alignment"),
+         "sit_to_stand", "trials", "filters", "alignment", "sensors", "joints"),
+    "sensors": ("name", "ground_truth", "segment", "optical", "imu", "characterisation", "noise",
+                "alignment"),
+    "joints": ("name", "joint", "proximal", "distal"),
     "segment": ("name", "kind", "side", "cluster", "proximal", "lateral_distal", "medial_distal",
                 "landmarks", "com_fraction", "opensim_body"),
     "optical": ("source", "quat_columns", "position_columns", "position_unit", "scalar_last",
@@ -62,6 +66,12 @@ KEYS = {
     "filters": ("marker_cutoff_hz", "max_gap_s", "max_delay_s"),
     "alignment": ("method",),
 }
+#: The tables each sensor of a study listing several holds (``[[sensors]]``); the rest (the
+#: poses, the trials, the filters) is shared by every sensor.
+SENSOR_TABLES = KEYS["sensors"][1:]
+#: The environment variable naming whose study :func:`load_study` reads from a study of several sensors.
+SENSOR_ENV = "IMUBIO_SENSOR"
+_SENSOR_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 #: The anatomical markers each segment kind's frame is built from (roles, in order).
 LANDMARKS = {
     "thigh": ("proximal", "lateral_distal", "medial_distal"),
@@ -237,6 +247,13 @@ class Study:
 
     #: Long still recordings of the sensor alone (``[noise]``): its noise by Allan deviation.
     noise: tuple[Recording, ...] = ()
+    #: The sensor's name in a study listing several (``[[sensors]]``), else None.
+    sensor: str | None = None
+
+    @property
+    def sensor_name(self) -> str:
+        """The sensor's name (``[[sensors]]``), or the segment's for a study of one sensor."""
+        return self.sensor or self.segment.name
 
     @property
     def characterisation_only(self) -> bool:
@@ -306,13 +323,16 @@ def study_path(path: str | os.PathLike | None = None) -> Path:
     return candidate
 
 
-def load_study(path: str | os.PathLike | None = None) -> Study:
-    """Read and validate a study file.
+def load_study(path: str | os.PathLike | None = None, sensor: str | None = None) -> Study:
+    """Read and validate a study file (one sensor's study, for a file listing several).
 
     Parameters
     ----------
     path : path, optional
         The study TOML file. Default: ``$IMUBIO_STUDY``, else ``data/study.toml``.
+    sensor : str, optional
+        For a study with several sensors (``[[sensors]]``, :mod:`imubio.session`): whose
+        study to return. Default: ``$IMUBIO_SENSOR``; a study of one sensor needs none.
 
     Returns
     -------
@@ -333,6 +353,28 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
     >>> study.segment.side, study.segment.kind, len(study.poses) >= 3, study.alignment
     ('right', 'thigh', True, 'static_poses')
     """
+    where, doc = read_study_file(path)
+    if "sensors" in doc:
+        docs = sensor_docs(doc, where)
+        sensor = sensor if sensor is not None else os.environ.get(SENSOR_ENV) or None
+        if sensor is None and len(docs) > 1:
+            raise StudyError(f"{where} lists the sensors {', '.join(docs)}; say whose study to read "
+                             f"(load_study(path, sensor=...), or {SENSOR_ENV}=NAME), or read them all "
+                             "with imubio.session.load_session")
+        name = sensor if sensor is not None else next(iter(docs))
+        if name not in docs:
+            raise StudyError(f"{where} has no sensor {name!r}; it lists {', '.join(docs)}"
+                             + _Reader(doc, where).suggest(name, docs))
+        return parse_study(docs[name], where, sensor=name)
+    study = parse_study(doc, where)
+    if sensor is not None and sensor != study.sensor_name:
+        raise StudyError(f"{where} is a study of one sensor (no [[sensors]] list), the "
+                         f"{study.sensor_name!r}; it has no sensor {sensor!r}")
+    return study
+
+
+def read_study_file(path: str | os.PathLike | None = None) -> tuple[Path, dict]:
+    """The study file's resolved path and its parsed TOML (errors say what to do)."""
     where = study_path(path)
     if not where.exists() and where == DEFAULT_STUDY:
         here = suite.current()
@@ -350,8 +392,27 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
         doc = tomllib.loads(where.read_text(encoding="utf-8-sig"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise StudyError(f"study file {str(where)!r} is not valid TOML: {err}") from None
-    reader = _Reader(doc, where)
-    reader.refuse_unknown(doc, "")
+    _Reader(doc, where).refuse_unknown(doc, "")
+    return where, doc
+
+
+def parse_study(doc: dict, where: Path, sensor: str | None = None) -> Study:
+    """The :class:`Study` a parsed study document describes (``where``: its file, for messages
+    and relative paths; ``sensor``: the sensor's name in a study listing several)."""
+    try:
+        return _parse_study(_Reader(doc, where), sensor)
+    except StudyError as err:
+        if sensor is None:
+            raise
+        text = str(err)
+        head = f"{where}: "  # say whose study it is: the sensor, then what was wrong
+        text = (f"{head}sensor {sensor!r}: {text[len(head):]}" if text.startswith(head)
+                else f"{where}: sensor {sensor!r}: {text}")
+        raise StudyError(text) from None
+
+
+def _parse_study(reader: _Reader, sensor: str | None) -> Study:
+    doc, where = reader.doc, reader.where
 
     # A characterisation-only study (a sensor alone: [imu] and [characterisation]) needs no
     # segment, optical data, poses or trials; notebook 01 and the calibration files are its report.
@@ -441,13 +502,49 @@ def load_study(path: str | os.PathLike | None = None) -> Study:
         max_delay_s=reader.positive(filters, "filters.max_delay_s", 0.05),
         ground_truth=None if truth is None else reader.existing(str(truth), "ground_truth"),
         calibration_file=calibration_file, sections=sections, part_column=part_column,
-        noise=noise)
+        noise=noise, sensor=sensor)
     if study.max_delay_s > 1.0:
         raise StudyError(f"{where}: filters.max_delay_s is {study.max_delay_s} s; it bounds the delay "
                          "between the IMU's and the optical system's clocks searched for, and a "
                          "search over more than 1 s finds spurious matches in repetitive motion. Put "
                          "the IMU's time stamps on the optical clock to within a second instead")
     return study
+
+
+def sensor_docs(doc: dict, where: Path) -> dict[str, dict]:
+    """Each sensor's study document of a study listing several (``[[sensors]]``), by name:
+    the shared tables (poses, trials, filters, optical) with the sensor's own on top."""
+    reader = _Reader(doc, where)
+    sensors = doc["sensors"]
+    if not isinstance(sensors, list) or not sensors or not all(isinstance(e, dict) for e in sensors):
+        raise StudyError(f"{where}: sensors is {sensors!r}; give each sensor a [[sensors]] table with "
+                         "its name, [sensors.segment] and [sensors.imu] (docs/sessions.md)")
+    own = [k for k in SENSOR_TABLES if k in doc and k not in ("optical", "alignment", "ground_truth")]
+    if own:
+        raise StudyError(f"{where}: the study lists [[sensors]], so [{own[0]}] belongs to a sensor: "
+                         f"move it into each sensor's table, as [sensors.{own[0]}] after its [[sensors]]")
+    shared = {k: v for k, v in doc.items() if k not in ("sensors", "joints")}
+    out: dict[str, dict] = {}
+    for i, entry in enumerate(sensors, 1):
+        name = entry.get("name")
+        if not isinstance(name, str) or not _SENSOR_NAME.match(name):
+            raise StudyError(f"{where}: sensor {i} of [[sensors]] has name = {name!r}; give each sensor "
+                             "a name of letters, digits, '_', '-' or '.' (it names the sensor's folder "
+                             "in a run), e.g. name = \"thigh\"")
+        if name in out:
+            raise StudyError(f"{where}: two sensors of [[sensors]] are named {name!r}; give each its own")
+        try:
+            reader.refuse_unknown(entry, "sensors")
+        except StudyError as err:
+            raise StudyError(str(err).replace(": [sensors]", f": sensor {name!r} ([[sensors]])", 1)) from None
+        for key in ("segment", "imu"):
+            if key not in entry:
+                raise StudyError(f"{where}: sensor {name!r} has no [sensors.{key}] table; each sensor "
+                                 "names its segment and its IMU channels (docs/sessions.md)")
+        study_name = str(doc.get("name", where.stem))
+        out[name] = {**shared, **{k: v for k, v in entry.items() if k != "name"},
+                     "name": f"{study_name} · {name}"}
+    return out
 
 
 def _landmarks(reader: _Reader, seg: dict, kind: str) -> dict:

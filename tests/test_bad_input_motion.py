@@ -218,6 +218,7 @@ def test_short_trial_names_the_trial_and_no_library_parameter(lab):
 
 
 # ------------------------------------------------------------------------- cohorts (23.3, 23.5)
+@pytest.mark.slow
 def test_cohort_of_studies_aligned_from_motion_writes_its_table(tmp_path):
     from imubio import cohort
 

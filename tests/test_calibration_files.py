@@ -225,6 +225,7 @@ def test_imubio_file_round_trip_in_counts(session, tmp_path):
 
 
 # ------------------------------------------------------------------------- studies
+@pytest.mark.slow
 def test_characterisation_only_run_writes_both_files(session, tmp_path):
     # imubio run on the sensor alone: notebook 01 only, and both calibration files beside results.json
     import nbformat

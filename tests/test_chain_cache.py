@@ -65,6 +65,7 @@ def test_chain_cache_refuses_an_edited_recording(tmp_path):
     assert a["omega_B_rmse_deg_s"] != b["omega_B_rmse_deg_s"]
 
 
+@pytest.mark.slow
 def test_run_twice_after_editing_a_sample_gives_new_numbers(tmp_path):
     lab = small_study(tmp_path / "lab", imu_source="csv")
     out = tmp_path / "run"

@@ -18,6 +18,7 @@ def studies(tmp_path_factory):
             for i, seed in ((1, 5150), (2, 4242))]
 
 
+@pytest.mark.slow
 def test_cohort_table_rows_are_subjects_times_trials(studies, tmp_path):
     out = cohort.run_cohort([s.parent for s in studies], tmp_path / "cohort", workers=2,
                             notebooks=False, progress=False)

@@ -194,6 +194,7 @@ def other_run(other_study, tmp_path_factory):
     return out, json.loads((out / "results.json").read_text(encoding="utf-8")), before, _repo_state()
 
 
+@pytest.mark.slow
 def test_run_on_other_study_reads_it_and_writes_its_report(other_run):
     out, doc, before, after = other_run
     assert after == before, "the run changed notebooks/*.ipynb or figures/ in the repo"
@@ -217,6 +218,7 @@ _KNOWN_MISS = pytest.mark.xfail(strict=True, reason="delay 0.30 ms early on seed
 
 @pytest.mark.parametrize("goal", [pytest.param(g, marks=_KNOWN_MISS) if g == "delay_error_ms" else g
                                   for g in validation.GOALS if g not in validation.NOISE_GOALS])
+@pytest.mark.slow
 def test_run_on_other_study_meets_goal(other_run, goal):
     doc = other_run[1]
     measured = doc["truth_errors"][goal]
@@ -224,6 +226,7 @@ def test_run_on_other_study_meets_goal(other_run, goal):
         f"{goal}: measured {measured}, goal {doc['goals'][goal]}"
 
 
+@pytest.mark.slow
 def test_notebooks_skip_validation_without_truth(other_study, tmp_path, monkeypatch):
     no_truth = _variant(other_study, "study_no_truth.toml",
                         'ground_truth = "truth/truth.json"', "")

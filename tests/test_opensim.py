@@ -22,6 +22,9 @@ from imubio.recordings import load_markers
 from imubio.study import load_study
 from imubio.validation import is_natural_trial
 
+#: OpenSim's own reader and IK on the export: minutes, so `make test-slow`.
+pytestmark = pytest.mark.slow
+
 DATA = Path(__file__).resolve().parents[1] / "data"
 #: Seconds of each trial around the rise that IK solves (from the truth's onset and standing).
 MARGIN_S = 0.3

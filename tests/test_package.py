@@ -300,6 +300,7 @@ def _venv_with_shared_site(venv: Path) -> Path:
     return python
 
 
+@pytest.mark.slow
 def test_wheel_installed_outside_the_checkout_runs_a_twin_study(tmp_path):
     src = _copy_sources(tmp_path / "src")
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",

@@ -37,6 +37,7 @@ def run_dir(study, tmp_path_factory):
     return out, before
 
 
+@pytest.mark.slow
 def test_run_writes_every_part_and_leaves_repo_untouched(run_dir):
     out, before = run_dir
     names = [p.name for p in runner.study_notebooks(load_study())]
@@ -51,6 +52,7 @@ def test_run_writes_every_part_and_leaves_repo_untouched(run_dir):
     assert _repo_state() == before, "imubio run changed notebooks/ or figures/ of the repository"
 
 
+@pytest.mark.slow
 def test_run_notebooks_read_the_given_study(run_dir, study):
     out, _ = run_dir
     nb = nbformat.read(out / "01_sensor_characterisation.ipynb", as_version=4)
@@ -60,6 +62,7 @@ def test_run_notebooks_read_the_given_study(run_dir, study):
     assert "ground truth: none" in text
 
 
+@pytest.mark.slow
 def test_run_rerun_gives_byte_identical_results(run_dir, study):
     out, before = run_dir
     first = (out / "results.json").read_bytes()
@@ -69,6 +72,7 @@ def test_run_rerun_gives_byte_identical_results(run_dir, study):
     assert _repo_state() == before
 
 
+@pytest.mark.slow
 def test_run_failing_study_leaves_no_folder_and_one_paragraph(study, tmp_path):
     bad = study.with_name("bad_label.toml")
     text = study.read_text()
@@ -144,6 +148,7 @@ def test_run_on_a_study_aligned_from_motion_writes_its_results(tmp_path):
     assert table["trial"].tolist() == ["24_disturbed_tapping_A"] and table["alignment"].tolist() == ["motion"]
 
 
+@pytest.mark.slow
 def test_run_on_a_study_aligned_from_motion_writes_its_report(tmp_path):
     # BROAD's shipped excerpt has no static poses: the run executes the report (08), not the
     # paper's notebooks, and its figures folder holds the featured trial's figure.
@@ -172,6 +177,7 @@ def test_study_notebooks_are_what_the_study_supports():
         runner.study_notebooks(empty)
 
 
+@pytest.mark.slow
 def test_executed_notebook_is_byte_identical_across_runs(tmp_path):
     # One cell's printed text reaches the client as two stream messages (a flush and a pause
     # between the prints), as kernel output batching does at random; the injected
