@@ -20,6 +20,7 @@ parts:
       - file: docs/calibration
       - file: docs/noise
       - file: docs/opensim
+      - file: docs/sessions
       - file: docs/joint_angles
       - file: docs/package
       - file: docs/errors

@@ -26,7 +26,7 @@ from imubio.contract import ChainResult
 
 __all__ = ["ENV", "study_key", "compute", "load", "chain_result"]
 
-#: The environment variable that names a run's cache file.
+#: The environment variable that names a run's cache file (or files, one a sensor, ``os.pathsep`` between).
 ENV = "IMUBIO_CHAIN_CACHE"
 _PACKAGE = Path(__file__).resolve().parent
 
@@ -80,18 +80,22 @@ def compute(study, path: str | os.PathLike, progress: bool = False) -> ChainResu
 
 
 def load(study, path: str | os.PathLike | None = None) -> ChainResult | None:
-    """The stored result for ``study`` at ``path`` (default ``$IMUBIO_CHAIN_CACHE``), with its
-    warnings raised again; None when there is no such file or it holds anything else."""
-    path = path if path is not None else os.environ.get(ENV)
-    if not path or not Path(path).is_file():
-        return None
-    with open(path, "rb") as f:
-        stored = pickle.load(f)  # written by this run's own compute(), never a user's file
-    if stored.get("key") != study_key(study):
-        return None
-    for category, message, filename, lineno in stored["warnings"]:
-        warnings.warn_explicit(message, category, filename, lineno)
-    return stored["result"]
+    """The stored result for ``study`` at ``path`` (default ``$IMUBIO_CHAIN_CACHE``: one file, or
+    several joined by ``os.pathsep``, one a sensor of a session), with its warnings raised
+    again; None when no such file holds this study's result."""
+    paths = [path] if path is not None else (os.environ.get(ENV) or "").split(os.pathsep)
+    key = None
+    for one in paths:
+        if not one or not Path(one).is_file():
+            continue
+        with open(one, "rb") as f:
+            stored = pickle.load(f)  # written by this run's own compute(), never a user's file
+        key = key or study_key(study)
+        if stored.get("key") == key:
+            for category, message, filename, lineno in stored["warnings"]:
+                warnings.warn_explicit(message, category, filename, lineno)
+            return stored["result"]
+    return None
 
 
 def chain_result(study) -> ChainResult:

@@ -50,7 +50,8 @@ from imubio.errors import DegenerateInputError, StudyError
 from imubio.orientation import heading_offset, orientation_vqf, remove_heading_offset
 
 __all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "compare_joint_trial",
-           "compare_joint", "joint_table", "peak_flexion_agreement"]
+           "compare_joint", "joint_table", "peak_flexion_agreement", "compare_session", "unclipped",
+           "joint_figures"]
 
 #: How the two IMUs' headings are made to agree (module notes).
 HEADINGS = ("markers", "parallel_axes")
@@ -316,3 +317,33 @@ def peak_flexion_agreement(trials: dict[str, JointTrial]) -> dict[str, float]:
                                         table["peak_flexion_markers_deg"].to_numpy(float))
     return {"bias_deg": float(bias), "lower_deg": float(lo), "upper_deg": float(hi),
             "n_trials": len(table)}
+
+
+def compare_session(session, chains: dict, *, heading: str = "markers", offline: bool = False
+                    ) -> dict[str, dict[str, JointTrial]]:
+    """Every joint of a session (:class:`imubio.session.Session`) on every trial: by joint name,
+    then trial. ``chains`` holds each sensor's chain result by sensor name."""
+    return {j.name: compare_joint(chains[j.proximal], chains[j.distal], joint=j.joint, heading=heading,
+                                  offline=offline) for j in session.joints}
+
+
+def unclipped(trials: dict[str, JointTrial]) -> dict[str, JointTrial]:
+    """The trials where neither gyro sat at a rail over the samples compared (their peaks are measured)."""
+    return {n: t for n, t in trials.items() if not (t.saturated & t.used).any()}
+
+
+def joint_figures(spec, trials: dict[str, JointTrial]) -> dict:
+    """What ``results.json`` keeps of one joint (``spec``: a :class:`imubio.session.JointSpec`):
+    its sensors and heading, per trial :meth:`JointTrial.metrics` with the samples compared and
+    clipped, and the Bland–Altman of the peak flexion over the unclipped trials (None below two)."""
+    first = next(iter(trials.values()), None)
+    clean = unclipped(trials)
+    return {
+        "joint": spec.joint, "proximal_sensor": spec.proximal, "distal_sensor": spec.distal,
+        "side": None if first is None else first.side, "heading": None if first is None else first.heading,
+        "angles": list(joints.ANGLE_NAMES[spec.joint]),
+        "trials": {n: {**t.metrics(), "samples_compared": int(t.used.sum()),
+                       "saturated_samples": int((t.saturated & t.used).sum())} for n, t in trials.items()},
+        "peak_flexion_trials": list(clean),
+        "peak_flexion_agreement": peak_flexion_agreement(clean) if len(clean) >= 2 else None,
+    }

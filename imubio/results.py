@@ -31,9 +31,12 @@ from imubio import pipeline
 from imubio.contract import TRIAL_KEYS, ChainResult
 
 FORMAT = "imubio results"
+#: 3: a study of several sensors (``[[sensors]]``, :mod:`imubio.session`) has ``sensors`` (each
+#: sensor's document, as a one-sensor study's) and ``joints``; a one-sensor study's document
+#: keeps every key of version 2.
 #: 2: ``format_version`` and ``alignment`` in every document, :data:`TRIAL_KEYS` in every
 #: trial of either chain (1: the static-pose chain's keys only, motion trials apart).
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: Study-level figures repeated on each row of :func:`trials_table`, where a study has them.
 STUDY_COLUMNS = ("delay_accel_s", "marker_cutoff_hz", "R_B_S_predicted_error_deg")
 FRAMES = {
@@ -141,6 +144,25 @@ def study_results(result: ChainResult) -> dict:
             "warnings": [relative_text(w, folder) for w in result.warnings]}
 
 
+def session_results(session, chains: dict, joint_trials: dict | None = None) -> dict:
+    """The ``results.json`` content of a study of several sensors (:mod:`imubio.session`).
+
+    Keys: ``format``, ``format_version``, ``study``, ``study_file``, ``sensors`` (each sensor's
+    :func:`study_results`, by name, in the file's order), ``joints`` (each joint's
+    :func:`imubio.joint_imu.joint_figures`, by name) and ``warnings`` (each text prefixed
+    with its sensor). ``chains``: each sensor's chain result; ``joint_trials``:
+    :func:`imubio.joint_imu.compare_session`'s.
+    """
+    from imubio.joint_imu import joint_figures
+
+    sensors = {name: study_results(chains[name]) for name in session.sensors}
+    specs = {j.name: j for j in session.joints}
+    return {"format": FORMAT, "format_version": FORMAT_VERSION, "study": session.name,
+            "study_file": Path(session.path).name, "sensors": sensors,
+            "joints": {name: joint_figures(specs[name], trials) for name, trials in (joint_trials or {}).items()},
+            "warnings": [f"{name}: {w}" for name, doc in sensors.items() for w in doc["warnings"]]}
+
+
 def _tidy(value):
     """JSON-ready: numpy to Python, floats at :data:`DIGITS` significant digits, NaN → null."""
     if isinstance(value, dict):
@@ -187,13 +209,18 @@ def trials_table(result_or_doc) -> pd.DataFrame:
     """The tidy per-trial table: one row a trial, one column a figure (unit in the name).
 
     Takes a chain's result or a ``results.json`` dict, of either chain: the same columns
-    come first (``study``, ``alignment``, ``trial`` and :data:`imubio.contract.TRIAL_KEYS`),
+    come first (``study``, ``alignment``, ``trial`` and :data:`imubio.contract.TRIAL_KEYS`;
+    a study of several sensors: one row a sensor and trial, ``sensor`` after ``study``),
     then the chain's own. Per-axis lists become ``_x``, ``_y``, ``_z`` columns; nested
     tables (the motion chain's ``stages``) and matrices stay in ``results.json``. The
     study's calibration (delays, cut-off, R_B_S error against the truth where there is
     one) repeats on each row, so tables of many studies stack.
     """
     doc = result_or_doc if isinstance(result_or_doc, dict) else study_results(result_or_doc)
+    if "sensors" in doc:  # several sensors: each one's rows, its name after the study's
+        tables = [trials_table(d).assign(sensor=name) for name, d in doc["sensors"].items()]
+        table = pd.concat(tables, ignore_index=True)
+        return table[["study", "sensor", *[c for c in table.columns if c not in ("study", "sensor")]]]
     doc = _tidy(doc)
     rows = []
     for name, trial in doc["trials"].items():

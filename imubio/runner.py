@@ -14,8 +14,9 @@ file with its SHA-256) last, and refuses any folder that holds a file not listed
 or changed since, naming it (:func:`check_target`). The user's own files are only ever read.
 
 Which notebooks take a study is said by each notebook's metadata
-``{"imubio": {"runs_on": "study" | "cohort" | "fixed"}}``: ``study`` notebooks run on a
-study (01–04, 07), ``cohort`` on a cohort table (06), ``fixed`` on their own data (05).
+``{"imubio": {"runs_on": "study" | "session" | "cohort" | "fixed"}}``: ``study`` notebooks run
+on one sensor's study (01–04, 07, 08), ``session`` on a study of several sensors with its
+joints (09), ``cohort`` on a cohort table (06), ``fixed`` on their own data (05).
 A notebook without the marker is classed by its ``parameters`` cell (``study_path`` →
 study, ``table_path`` → cohort, else fixed).
 
@@ -60,7 +61,7 @@ from imubio.run_folders import (  # noqa: F401 (the run folder's rules; cohort a
 PROJECT_ROOT = suite.current().root
 NOTEBOOKS = suite.current().notebooks
 KERNEL = "python3"
-KINDS = ("study", "cohort", "fixed")
+KINDS = ("study", "session", "cohort", "fixed")
 #: Notebook metadata that the committed notebooks keep (nothing machine-specific).
 _KERNELSPEC = {"display_name": "Python 3 (ipykernel)", "language": "python", "name": KERNEL}
 _LANGUAGE = {"name": "python", "pygments_lexer": "ipython3", "file_extension": ".py",
@@ -129,6 +130,16 @@ def study_notebooks(study, folder: str | os.PathLike | None = None) -> list[Path
         raise RunError(f"no notebook fits the study {study.name!r} (it has {sorted(has) or 'no sets'}, "
                        f"alignment {study.alignment}): " + "; ".join(wants))
     return fits
+
+
+def session_notebooks(session, folder: str | os.PathLike | None = None) -> list[Path]:
+    """The session notebooks (``runs_on: session``, in order) that ``session`` supports: those
+    whose ``imubio.needs`` (``"joints"``) it has (09 for a session with ``[[joints]]``)."""
+    import nbformat
+
+    has = {"joints"} if session.joints else set()
+    return [p for p in notebooks_of_kind("session", folder)
+            if set(nbformat.read(p, as_version=4).metadata.get("imubio", {}).get("needs", ())) <= has]
 
 
 def notebooks_of_kind(kind: str, folder: str | os.PathLike | None = None) -> list[Path]:
@@ -566,12 +577,17 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     import nbformat
 
     from imubio import results as results_mod
-    from imubio.study import load_study
+    from imubio.session import load_session
 
     study_file = Path(study_path).resolve()
-    study = load_study(study_file)  # a bad study stops here, before any kernel starts
+    session = load_session(study_file)  # a bad study stops here, before any kernel starts
     out = Path(out).absolute()
     check_target(out, "run")
+    if session.listed:
+        return _run_session(session, out, jobs=jobs, progress=progress, html=html, notebooks=notebooks,
+                            folder=folder, parameters={"study_path": str(study_file), "assert_goals": assert_goals,
+                                                       "trial_figures": trial_figures})
+    study = session.studies[session.sensors[0]]
     # The paper's notebooks (01-04, 07) step through its static sets; a study aligned from
     # motion gets its report (08) instead.
     # A sensor alone gets 01 and its calibration files; a study naming a calibration file has
@@ -632,3 +648,67 @@ def run_cohort_notebook(table_path: Path, out: Path, *, progress: bool = True, h
                 parameters={"table_path": str(Path(table_path).resolve())},
                 cwd_for=lambda p: p.parent, jobs=1, progress=progress, html=html, desc="cohort notebook")
     return [out / p.name for p in paths]
+
+
+def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder, parameters) -> Path:
+    """:func:`run_study` on a study of several sensors: each sensor's chain and notebooks into
+    ``out/<sensor>/`` (laid out as a one-sensor run: its notebooks, figures, ``results.json``
+    and ``trials.csv``), the session notebooks (the joints, 09) and the session's
+    ``results.json`` (:func:`imubio.results.session_results`) and ``trials.csv`` (a row a
+    sensor and trial) in ``out``."""
+    import nbformat
+
+    from imubio import chain_cache, joint_imu
+    from imubio import results as results_mod
+    from imubio.study import SENSOR_ENV
+
+    def warnings_of(paths, where):
+        return {p.name: [results_mod.relative_text(w, Path(session.path).parent) for w in
+                         notebook_warnings(nbformat.read(where / p.name, as_version=4))] for p in paths}
+
+    groups = {name: study_notebooks(study, folder) if notebooks else [] for name, study in session.studies.items()}
+    joint_paths = session_notebooks(session, folder) if notebooks else []
+    run = dict(parameters=parameters, cwd_for=lambda p: p.parent, jobs=jobs or default_jobs(),
+               progress=progress, html=html)
+    with target_lock(out, "give another --out"):
+        work = work_folder(out)
+        try:
+            chains, caches = {}, {}
+            for name, study in session.studies.items():  # each sensor's chain once, for its notebooks too
+                (work / name).mkdir()
+                caches[name] = work / name / ".chain.pickle"
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # kept in the result; the notebooks show them
+                        chains[name] = chain_cache.compute(study, caches[name], progress=progress)
+                except ImubioError as err:
+                    raise RunError(f"sensor {name!r}: {err}") from None
+            summary = results_mod.session_results(session, chains, joint_imu.compare_session(session, chains))
+            for name, paths in groups.items():
+                if paths:
+                    (work / name / "figures").mkdir()
+                    execute_all(paths, lambda p, n=name: work / n / p.name, desc=f"run {name}",
+                                env={"IMUBIO_FIGURES": str(work / name / "figures"), SENSOR_ENV: name,
+                                     chain_cache.ENV: str(caches[name])}, **run)
+                    summary["sensors"][name]["notebook_warnings"] = warnings_of(paths, work / name)
+            if joint_paths:
+                (work / "figures").mkdir()
+                execute_all(joint_paths, lambda p: work / p.name, desc="run joints",
+                            env={"IMUBIO_FIGURES": str(work / "figures"),
+                                 chain_cache.ENV: os.pathsep.join(str(c) for c in caches.values())}, **run)
+                summary["notebook_warnings"] = warnings_of(joint_paths, work)
+            for name, doc in summary["sensors"].items():
+                results_mod.trials_table(doc).to_csv(work / name / "trials.csv", index=False, float_format="%.9g",
+                                                     lineterminator="\n")
+                (work / name / RUN_MARKER).write_text(results_mod.dumps(doc), encoding="utf-8")
+                caches[name].unlink(missing_ok=True)  # the run's own; not a result
+            results_mod.trials_table(summary).to_csv(work / "trials.csv", index=False, float_format="%.9g",
+                                                     lineterminator="\n")
+            (work / RUN_MARKER).write_text(results_mod.dumps(summary), encoding="utf-8")
+            swap_into_place(work, out)
+        except KeyboardInterrupt:
+            raise RunInterrupted("interrupted (Ctrl-C)") from None
+        finally:
+            if work.exists():
+                shutil.rmtree(work, ignore_errors=True)
+    return out

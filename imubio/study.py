@@ -408,6 +408,8 @@ def parse_study(doc: dict, where: Path, sensor: str | None = None) -> Study:
         head = f"{where}: "  # say whose study it is: the sensor, then what was wrong
         text = (f"{head}sensor {sensor!r}: {text[len(head):]}" if text.startswith(head)
                 else f"{where}: sensor {sensor!r}: {text}")
+        for table in SENSOR_TABLES:  # the sensor's tables are headed [sensors.X] in its file
+            text = text.replace(f"[{table}]", f"[sensors.{table}]")
         raise StudyError(text) from None
 
 

@@ -168,7 +168,8 @@ def require(goals: pd.DataFrame, enforce: bool = True) -> None:
     >>> require(check_goals({"delay_error_ms": 0.3}), enforce=False)
     goals missed (not asserted in this run): delay_error_ms
     """
-    missed = list(goals.index[~goals["pass"].astype(bool)])
+    applies = goals["applies"].astype(bool) if "applies" in goals else True
+    missed = list(goals.index[~goals["pass"].astype(bool) & applies])
     if not missed:
         return
     if enforce:
@@ -191,15 +192,26 @@ def characterisation_goals(sensor_cal, truth: dict, noise_channels=None) -> tupl
     return noise, check_goals(measured)
 
 
-def check_goals(measured: dict[str, float]) -> pd.DataFrame:
+#: Goals that are the paper's thigh's only: a gyro's r ≥ 0.999 needs the thigh's fast rotation
+#: (peaks of 100-odd °/s in a sit-to-stand); the shank turns about four times more slowly,
+#: so the same gyro error is a larger share of its signal. Other segments are held to the
+#: RMSE goal, and their r is shown (docs/sessions.md).
+THIGH_ONLY_GOALS = ("gyro_omega_r",)
+
+
+def check_goals(measured: dict[str, float], segment_kind: str = "thigh") -> pd.DataFrame:
     """Table of measured figures against the goals, with a pass column.
 
-    ``r`` goals are minima, every other goal a maximum.
+    ``r`` goals are minima, every other goal a maximum. For a segment other than the thigh,
+    the goals of :data:`THIGH_ONLY_GOALS` are shown but do not apply: the table then has
+    an ``applies`` column, and :func:`require` skips those rows.
 
     Examples
     --------
     >>> check_goals({"gyro_omega_r": 0.9995, "delay_error_ms": 0.3})["pass"].tolist()  # 0.2 ms goal
     [True, False]
+    >>> check_goals({"gyro_omega_r": 0.995}, segment_kind="shank")[["pass", "applies"]].values.tolist()
+    [[False, False]]
     """
     rows = []
     for key, value in measured.items():
@@ -207,6 +219,8 @@ def check_goals(measured: dict[str, float]) -> pd.DataFrame:
         ok = value >= goal if key.endswith("_r") else value <= goal
         rows.append({"figure of merit": key, "measured": value, "goal": goal,
                      "kind": "min" if key.endswith("_r") else "max", "pass": bool(ok)})
+        if segment_kind != "thigh":
+            rows[-1]["applies"] = key not in THIGH_ONLY_GOALS
     return pd.DataFrame(rows).set_index("figure of merit")
 
 
@@ -280,3 +294,25 @@ def goal_figures(result) -> dict[str, float]:
 
         figures.update(noise_goal_figures(noise_errors(characterise_noise(study, result.sensor_cal), truth)))
     return figures
+
+
+#: The goals each sensor of a study of several meets on its own (docs/goals.md, docs/sessions.md).
+SENSOR_GOALS = ("R_B_S_error_deg", "gyro_omega_rmse_dps", "gyro_omega_r", "com_force_rmse_mps2", "com_force_r")
+
+
+def sensor_goals(chains: dict) -> pd.DataFrame:
+    """Each sensor's single-sensor goals (:data:`SENSOR_GOALS`) on a twin session: one row a
+    sensor and figure (``chains``: each sensor's static-pose chain result, by name)."""
+    tables = {}
+    for name, result in chains.items():
+        truth = result.study.truth()
+        pooled = result.pooled_metrics()
+        tables[name] = check_goals(segment_kind=result.study.segment.kind, measured={
+            "R_B_S_error_deg": rotation_error_deg(result.segment_cal.R_B_S, truth),
+            "gyro_omega_rmse_dps": float(pooled.loc["omega_B", "rmse"]),
+            "gyro_omega_r": float(pooled.loc["omega_B", "r"]),
+            "com_force_rmse_mps2": float(pooled.loc["f_com_B", "rmse"]),
+            "com_force_r": float(pooled.loc["f_com_B", "r"])})
+        if "applies" not in tables[name]:
+            tables[name]["applies"] = True
+    return pd.concat(tables, names=["sensor"])

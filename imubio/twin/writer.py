@@ -510,6 +510,10 @@ def write_study(root: Path, config: TwinConfig, say, **readme) -> list[str]:
     path = root / "study.toml"
     path.write_text(_study_toml(config, geo, tape, names))
     done(path)
+    if shank is not None:  # both units in one study file: the session with its knee (docs/sessions.md)
+        session = root / "study_knee.toml"
+        session.write_text(_session_toml(config, path.read_text(), (root / "study_shank.toml").read_text()))
+        done(session)
     if config.figure:
         done(sts_figure(config, geo, recs, root))
     if config.readme:
@@ -517,6 +521,51 @@ def write_study(root: Path, config: TwinConfig, say, **readme) -> list[str]:
         path.write_text(render_readme(config, truth, recs, written, root, **readme))
         done(path)
     return written
+
+
+#: Tables of a one-sensor study file that belong to its sensor in a study listing several.
+_SENSOR_TABLES = ("segment", "imu", "characterisation", "noise")
+
+
+def _tables(text: str) -> tuple[list[str], dict[str, list[str]]]:
+    """A study file this module wrote, cut into its top-level key lines and its tables' lines."""
+    top, tables, current = [], {}, None
+    for line in text.splitlines():
+        if line.startswith("["):
+            current = line.split("]")[0].strip("[")
+            tables[current] = [line[line.index("]") + 1:]]  # a comment after the header stays
+        elif current is None:
+            if line and not line.startswith("#"):
+                top.append(line)
+        elif line:
+            tables[current].append(line)
+    return top, tables
+
+
+def _session_toml(config, thigh_text: str, shank_text: str) -> str:
+    """``study_knee.toml``: the two units' studies as one, each sensor's tables under its
+    ``[[sensors]]``, the poses, trials and filters shared, and the knee between them."""
+    lines = [
+        "# The knee session of the imubio digital twin (written by `python -m imubio generate --knee`):",
+        "# the thigh's and the shank's unit in one study file, the same recordings as study.toml and",
+        "# study_shank.toml beside it, and the knee joint between them. See docs/sessions.md.",
+        f"name = {json.dumps(config.study_name + ', knee session')}",
+    ]
+    shared = None
+    for sensor, text in (("thigh", thigh_text), ("shank", shank_text)):
+        top, tables = _tables(text)
+        shared = shared or tables
+        lines += ["", "[[sensors]]", f"name = {json.dumps(sensor)}",
+                  *[ln for ln in top if ln.startswith("ground_truth")]]
+        for key in _SENSOR_TABLES:
+            if key in tables:
+                head, *body = tables[key]
+                lines += ["", f"[sensors.{key}]{head}", *body]
+    for key in ("poses", "sit_to_stand", "filters"):
+        head, *body = shared[key]
+        lines += ["", f"[{key}]{head}", *body]
+    lines += ["", "[[joints]]", 'joint = "knee"', 'proximal = "thigh"', 'distal = "shank"']
+    return "\n".join(lines) + "\n"
 
 
 def _write_shank_study(root: Path, config: TwinConfig, shank, recs, names) -> list[Path]:

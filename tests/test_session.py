@@ -1,0 +1,202 @@
+"""Studies of several sensors (``[[sensors]]``, imubio.session): the study file, each sensor's
+study and chain, ``results.json`` and ``trials.csv`` keyed by sensor, the joints, a run, and
+the errors a user meets writing one."""
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from imubio import joint_imu, pipeline, results
+from imubio.errors import StudyError
+from imubio.runner import RunError, run_study
+from imubio.session import load_session
+from imubio.study import SENSOR_ENV, load_study
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+KNEE = DATA / "knee"
+GAITMAP = DATA / "real" / "gaitmap"
+#: The keys docs/results.md documents for a one-sensor study's results.json (format version 2),
+#: which a one-sensor document keeps (earlier analyses read them).
+ONE_SENSOR_KEYS = {"format", "format_version", "alignment", "study", "study_file", "frames", "imu_units",
+                   "trials", "warnings", "sensor", "R_B_S", "R_B_S_predicted_error_deg", "lab_up_G",
+                   "lab_vertical", "delay_gyro_s", "delay_accel_s", "lever_arm_B_m", "lever_arm_source",
+                   "marker_cutoff_hz", "pooled", "truth_errors", "goals"}
+
+
+def _quiet(fn, *args, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fn(*args, **kw)
+
+
+def _same_study(a, b):
+    """Two studies that read the same recordings the same way (names and paths of the file aside)."""
+    for field in ("segment", "imu", "characterisation", "poses", "sit_to_stand", "optical", "alignment",
+                  "ground_truth", "max_gap_s", "max_delay_s", "marker_cutoff_hz", "noise"):
+        assert repr(getattr(a, field)) == repr(getattr(b, field)), field
+
+
+# ----------------------------------------------------------------------------- the study file
+
+def test_one_sensor_study_is_a_session_of_one_sensor_read_as_before():
+    session = load_session(DATA / "study.toml")
+    assert not session.listed and session.joints == ()
+    (study,) = session.studies.values()
+    assert repr(study) == repr(load_study(DATA / "study.toml")) and study.sensor is None
+
+
+@pytest.mark.parametrize("sensor, alone", [("thigh", "study.toml"), ("shank", "study_shank.toml")])
+def test_each_sensor_of_the_knee_session_is_its_one_sensor_study(sensor, alone):
+    """The twin writes the session and the one-sensor files apart; they name the same things."""
+    session = load_session(KNEE / "study_knee.toml")
+    assert session.sensors == ("thigh", "shank")
+    assert session.study(sensor).sensor == sensor
+    _same_study(session.study(sensor), load_study(KNEE / alone))
+
+
+def test_load_study_picks_one_sensor_by_argument_or_environment(monkeypatch):
+    path = KNEE / "study_knee.toml"
+    with pytest.raises(StudyError, match="lists the sensors thigh, shank; say whose"):
+        load_study(path)
+    monkeypatch.setenv(SENSOR_ENV, "shank")
+    assert load_study(path).segment.kind == "shank"
+    assert load_study(path, sensor="thigh").segment.kind == "thigh"
+    with pytest.raises(StudyError, match="no sensor 'shnak'.*did you mean 'shank'"):
+        load_study(path, sensor="shnak")
+
+
+def _session_file(tmp_path) -> Path:
+    """A copy of the knee session's study file in ``tmp_path``, naming the recordings where they are."""
+    body = (KNEE / "study_knee.toml").read_text()
+    for name in {p.name for p in KNEE.glob("*.c3d")}:
+        body = body.replace(f'"{name}"', json.dumps(str(KNEE / name)))
+    out = tmp_path / "knee.toml"
+    out.write_text(body.replace('"truth/', f'"{KNEE}/truth/'))
+    return out
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda b: b.replace('accel_model = "ADXL203"', 'accel_modle = "ADXL203"', 1),
+     r"sensor 'thigh': \[sensors.imu\] has an unknown key 'accel_modle'; did you mean 'accel_model'"),
+    (lambda b: b.replace('cluster = ["RSC1", "RSC2", "RSC3", "RSC4"]', 'cluster = ["RSC1", "RSC2"]'),
+     r"sensor 'shank': segment.cluster names 2 marker"),
+    (lambda b: b.replace('name = "shank"', 'name = "thigh"'), r"two sensors of \[\[sensors\]\] are named 'thigh'"),
+    (lambda b: b.replace('name = "shank"', 'name = "left shank"'),
+     r"sensor 2 of \[\[sensors\]\] has name = 'left shank'"),
+    (lambda b: b.replace('[[sensors]]\nname = "thigh"', '[imu]\nsource = "c3d"\n\n[[sensors]]\nname = "thigh"', 1),
+     r"\[imu\] belongs to a sensor: move it"),
+    (lambda b: b.replace('\n[sensors.imu]\nsource = "c3d"\nunits = "V"\naccel_channels = ["SHK_AX"', '\n[sensors.imx]\n'
+                         'source = "c3d"\nunits = "V"\naccel_channels = ["SHK_AX"'),
+     r"sensor 'shank'.*unknown key 'imx'.*did you mean 'imu'"),
+    (lambda b: b.replace('proximal = "thigh"\ndistal = "shank"', 'proximal = "shank"\ndistal = "thigh"'),
+     r"the knee joins a thigh \(proximal\) and a shank \(distal\), but sensor 'shank' is on a 'shank'"),
+    (lambda b: b.replace('distal = "shank"', 'distal = "shin"'), r"distal = 'shin', which is not one of the sensors"),
+    (lambda b: b.replace('joint = "knee"', 'joint = "elbow"'), r"joint = 'elbow'; it must be one of 'hip', 'knee'"),
+    (lambda b: b.replace('side = "right"\nkind', 'side = "left"\nkind').replace(
+        'kind = "shank"\nside = "right"', 'kind = "shank"\nside = "left"'),
+     r"joins a right and a left segment"),
+])
+def test_a_wrong_session_file_says_what_and_whose(tmp_path, edit, message):
+    path = _session_file(tmp_path)
+    before = path.read_text()
+    path.write_text(edit(before))
+    assert path.read_text() != before, "the edit did not apply"
+    with pytest.raises(StudyError, match=message):
+        load_session(path)
+
+
+def test_joints_without_sensors_are_refused(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text((DATA / "study.toml").read_text().replace('"truth/', f'"{DATA}/truth/').replace(
+        'files = ["', f'files = ["{DATA}/').replace('", "', f'", "{DATA}/')
+        + '\n[[joints]]\njoint = "knee"\nproximal = "a"\ndistal = "b"\n')
+    with pytest.raises(StudyError, match=r"\[\[joints\]\] join the segments of two sensors"):
+        load_session(path)
+
+
+# ----------------------------------------------------------------------------- results
+
+@pytest.fixture(scope="module")
+def knee_run(tmp_path_factory):
+    """``imubio run`` on the knee session without notebooks: the results a run writes."""
+    out = _quiet(run_study, KNEE / "study_knee.toml", tmp_path_factory.mktemp("knee") / "run", progress=False,
+                 notebooks=False)
+    return out, results.load(out / "results.json")
+
+
+def test_one_sensor_results_keep_the_documented_keys():
+    doc = results.study_results(_quiet(pipeline.run, load_study(DATA / "study.toml")))
+    assert doc["format_version"] == results.FORMAT_VERSION == 3
+    assert ONE_SENSOR_KEYS <= set(doc) and "sensors" not in doc and "joints" not in doc
+
+
+def test_session_results_are_each_sensors_one_sensor_results(knee_run):
+    """Keyed by sensor: each entry is what the sensor's own one-sensor study gives (its name aside)."""
+    out, doc = knee_run
+    assert list(doc["sensors"]) == ["thigh", "shank"] and doc["format_version"] == 3
+    for sensor, alone in (("thigh", "study.toml"), ("shank", "study_shank.toml")):
+        own = json.loads(results.dumps(results.study_results(_quiet(pipeline.run, load_study(KNEE / alone)))))
+        mine = doc["sensors"][sensor]
+        assert mine["trials"] == own["trials"] and mine["R_B_S"] == own["R_B_S"]
+        assert mine["sensor"] == own["sensor"] and mine["truth_errors"] == own["truth_errors"]
+        assert results.load(out / sensor / "results.json") == mine  # each sensor's folder: a one-sensor run
+    table = pd.read_csv(out / "trials.csv")
+    assert list(table.columns[:3]) == ["study", "sensor", "alignment"]
+    assert list(zip(table["sensor"], table["trial"])) == [
+        (s, t) for s in ("thigh", "shank") for t in ("sts_natural_1", "sts_natural_2", "sts_natural_3", "sts_fast_1")]
+
+
+def test_session_joint_results_equal_the_two_studies_compared_apart(knee_run):
+    _, doc = knee_run
+    joint = doc["joints"]["right knee"]
+    assert (joint["joint"], joint["proximal_sensor"], joint["distal_sensor"]) == ("knee", "thigh", "shank")
+    apart = joint_imu.compare_joint(_quiet(pipeline.run, load_study(KNEE / "study.toml")),
+                                    _quiet(pipeline.run, load_study(KNEE / "study_shank.toml")))
+    for name, trial in apart.items():
+        for key, value in trial.metrics().items():
+            assert joint["trials"][name][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+    # the Bland–Altman of the peak flexion leaves out the trial whose thigh gyro clips
+    clipped = [n for n, t in joint["trials"].items() if t["saturated_samples"] > 0]
+    assert clipped and set(joint["peak_flexion_trials"]).isdisjoint(clipped)
+    assert joint["peak_flexion_agreement"]["n_trials"] == len(apart) - len(clipped)
+
+
+def test_gaitmap_both_feet_in_one_study_and_one_run(tmp_path):
+    out = _quiet(run_study, GAITMAP / "study_feet.toml", tmp_path / "feet", progress=False, notebooks=False)
+    doc = results.load(out / "results.json")
+    assert list(doc["sensors"]) == ["left_foot", "right_foot"] and doc["joints"] == {}
+    for sensor, alone in (("left_foot", "study_left_foot.toml"), ("right_foot", "study_right_foot.toml")):
+        own = json.loads(results.dumps(results.study_results(_quiet(pipeline.run, load_study(GAITMAP / alone)))))
+        assert doc["sensors"][sensor]["trials"] == own["trials"], sensor
+        assert doc["sensors"][sensor]["alignment"] == "motion"
+    lag = [doc["sensors"][s]["trials"]["walking"]["lag_s"] for s in doc["sensors"]]
+    assert np.isfinite(lag).all()
+
+
+def test_a_sensor_whose_markers_are_missing_is_named_in_the_run_error(tmp_path):
+    path = _session_file(tmp_path)
+    path.write_text(path.read_text().replace('"RSC4"', '"RSC9"'))
+    with pytest.raises(RunError, match=r"sensor 'shank'.*RSC9"):
+        _quiet(run_study, path, tmp_path / "run", progress=False, notebooks=False)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_run_on_the_knee_session_writes_each_sensor_and_the_joint_report(tmp_path):
+    out = _quiet(run_study, KNEE / "study_knee.toml", tmp_path / "run", progress=False, html=True)
+    for sensor in ("thigh", "shank"):
+        notebooks = sorted(p.name for p in (out / sensor).glob("*.ipynb"))
+        assert notebooks == ["01_sensor_characterisation.ipynb", "02_five_pose_calibration.ipynb",
+                             "03_reference_angular_velocity.ipynb", "04_sit_to_stand_comparison.ipynb",
+                             "07_outlook_imu_only.ipynb"], notebooks
+        assert any((out / sensor / "figures").glob("*.png"))
+    assert (out / "09_knee_angles.ipynb").is_file() and (out / "09_knee_angles.html").is_file()
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "knee_peak_flexion_bland_altman.png" in figs and any(f.startswith("knee_angles_") for f in figs)
+    doc = results.load(out / "results.json")
+    assert set(doc["notebook_warnings"]) == {"09_knee_angles.ipynb"}
+    assert "notebook_warnings" in doc["sensors"]["shank"]
