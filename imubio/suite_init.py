@@ -7,6 +7,7 @@ writes the twin), so neither imports the other back.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -22,7 +23,8 @@ def init(folder: str | os.PathLike, *, config=None, progress: bool = True) -> Pa
     """Write the suite into ``folder``, a folder the user owns; return it.
 
     ``folder`` gets ``notebooks/`` (the shipped notebooks, with their stored outputs),
-    ``data/`` (the digital twin, generated here by :func:`imubio.twin.generate`, beside the
+    ``data/`` (the digital twin and its knee session ``data/knee/``, generated here by
+    :func:`imubio.twin.generate`, beside the
     shipped real recordings and cohort table), an empty ``figures/`` and :data:`MARKER`.
     From inside it, ``imubio reproduce``, ``jupyter lab notebooks/`` and
     ``pytest --nbval notebooks/`` work as in a clone. All-or-nothing: everything is written
@@ -44,6 +46,7 @@ def init(folder: str | os.PathLike, *, config=None, progress: bool = True) -> Pa
 
     from imubio import __version__
     from imubio.twin import TwinConfig, generate
+    from imubio.twin.writer import KNEE_CONFIG
 
     out = Path(folder).absolute()
     if out.exists() and not out.is_dir():
@@ -66,6 +69,8 @@ def init(folder: str | os.PathLike, *, config=None, progress: bool = True) -> Pa
         if progress:
             print(f"imubio init: generating the digital twin into {out / 'data'} ...", file=sys.stderr)
         generate(work / "data", config=config or TwinConfig(), progress=False)
+        knee = KNEE_CONFIG if config is None else dataclasses.replace(config, shank=True, figure=False, readme=False)
+        generate(work / "data" / "knee", config=knee, progress=False)  # notebook 09's two-sensor session
         for rel in files:  # after the twin, so its manifest marks these as other data sets
             (work / rel).parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(source.root / rel, work / rel)

@@ -262,10 +262,12 @@ def test_init_writes_the_suite_and_refuses_a_folder_with_files(tmp_path):
     assert json.loads((out / suite.MARKER).read_text())["imubio"] == imubio.__version__
     assert not list(tmp_path.glob(".suite.init-*"))
     # The twin can be regenerated in place: the shipped data sets are kept beside it.
+    from imubio.session import load_session
     from imubio.twin import generate
     from imubio.twin.writer import other_datasets
 
-    assert other_datasets(out / "data") == ["cohort", "real"]
+    assert load_session(out / "data" / "knee" / "study_knee.toml").sensors == ("thigh", "shank")
+    assert other_datasets(out / "data") == ["cohort", "knee", "real"]
     generate(out / "data", TwinConfig.small(seed=99), progress=False)
     assert (out / "data" / "real" / "README.md").read_bytes() == (ROOT / "data/real/README.md").read_bytes()
     # Nothing is overwritten: a folder with files, or a file, is refused and left as it was.
