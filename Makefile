@@ -21,8 +21,8 @@ reproduce: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -m "not slow"
 
-# What `make test` leaves out: runs that execute notebooks into a folder, the wheel in a fresh
-# venv, OpenSim's reader and IK on the export. .ci/run runs it after `make test`.
+# What `make test` leaves out (pytest -m slow): end-to-end runs, the twin regenerated, `imubio init`,
+# the wheel in a fresh venv, OpenSim's reader and IK on the export. .ci/run runs it after `make test`.
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
 

@@ -482,6 +482,7 @@ def _tree(folder: Path) -> dict[str, bytes]:
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_run_into_a_data_folder_with_its_own_results_json_keeps_every_file(twin, tmp_path):
     import subprocess
     import sys

@@ -231,6 +231,7 @@ def test_cohort_of_studies_aligned_from_motion_writes_its_table(tmp_path):
     assert not list(out.glob("06_*.ipynb"))
 
 
+@pytest.mark.slow
 def test_cohort_mixing_motion_and_static_pose_studies_counts_each_trial_once(tmp_path):
     from imubio import cohort
 

@@ -33,6 +33,7 @@ def test_cohort_table_rows_are_subjects_times_trials(studies, tmp_path):
     assert (out / "figures" / "fig_cohort_bland_altman.png").is_file()
 
 
+@pytest.mark.slow
 def test_cohort_failed_subject_fails_whole_or_is_left_out(studies, tmp_path):
     bad = studies[1].with_name("bad.toml")
     bad.write_text(studies[1].read_text().replace('"RTC4"', '"RTC_4"'))

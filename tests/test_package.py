@@ -251,6 +251,7 @@ def test_reproduce_refuses_the_installed_copy_and_a_missing_twin(monkeypatch, tm
 
 
 # ------------------------------------------------------------------------ init
+@pytest.mark.slow
 def test_init_writes_the_suite_and_refuses_a_folder_with_files(tmp_path):
     out = suite_init.init(tmp_path / "suite", config=TwinConfig.small(), progress=False)
     found = suite.find(out / "notebooks")

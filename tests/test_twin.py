@@ -93,6 +93,7 @@ def test_generate_default_matches_committed_data(tmp_path):
     assert sum(len(b) for b in committed.values()) < 6e6      # "a few MB"
 
 
+@pytest.mark.slow
 def test_generate_knee_matches_committed_data_and_keeps_the_thigh(tmp_path):
     # data/knee/ is what `generate --knee` writes; switching the shank unit on leaves every
     # thigh draw as it was: the thigh's study, truth series and, in every C3D file, the
@@ -422,6 +423,7 @@ def test_manifest_lists_every_file_with_its_sha256(small):
         assert hashlib.sha256(tree[name]).hexdigest() == digest, name
 
 
+@pytest.mark.slow
 def test_generate_refuses_edited_study_keeping_twin_header(tmp_path):
     # The data-loss case of issue 13: a copy of a twin folder whose study file was edited
     # (its first line still the twin's) must not be overwritten.
@@ -439,6 +441,7 @@ def test_generate_refuses_edited_study_keeping_twin_header(tmp_path):
     assert _tree(folder) == before
 
 
+@pytest.mark.slow
 def test_generate_refuses_a_foreign_file_among_twin_files(tmp_path):
     folder = tmp_path / "copy"
     _small_twin(folder)
@@ -449,6 +452,7 @@ def test_generate_refuses_a_foreign_file_among_twin_files(tmp_path):
     assert _tree(folder) == before
 
 
+@pytest.mark.slow
 def test_generate_refuses_a_foreign_file_inside_its_own_subfolder(tmp_path):
     # truth/ is the twin's own folder: a file of the user's there is refused and kept
     # (a foreign *top-level* folder is another data set, kept beside the twin: see
@@ -461,6 +465,7 @@ def test_generate_refuses_a_foreign_file_inside_its_own_subfolder(tmp_path):
     assert (folder / "truth" / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.slow
 def test_generate_refuses_twin_folder_without_manifest(tmp_path):
     # A folder that looks like the twin's (its study header) but has no manifest: refused.
     folder = tmp_path / "copy"
@@ -480,6 +485,7 @@ def test_generate_refuses_a_file_as_target(tmp_path):
     assert target.read_text() == "mine"
 
 
+@pytest.mark.slow
 def test_generate_rewrites_its_own_unchanged_folder(tmp_path):
     folder = tmp_path / "twin"
     first = _small_twin(folder)
@@ -489,6 +495,7 @@ def test_generate_rewrites_its_own_unchanged_folder(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["twin"]   # no temporary folders left
 
 
+@pytest.mark.slow
 def test_generate_into_an_empty_folder(tmp_path):
     folder = tmp_path / "empty"
     folder.mkdir()
@@ -500,6 +507,7 @@ def _fail_study_toml(*args, **kwargs):
     raise RuntimeError("simulated interruption while writing study.toml")
 
 
+@pytest.mark.slow
 def test_generate_interrupted_leaves_no_half_folder(tmp_path, monkeypatch):
     import imubio.twin.writer as writer
 
@@ -509,6 +517,7 @@ def test_generate_interrupted_leaves_no_half_folder(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []              # neither the target nor a temporary
 
 
+@pytest.mark.slow
 def test_generate_interrupted_keeps_previous_twin(tmp_path, monkeypatch):
     import imubio.twin.writer as writer
 
@@ -669,6 +678,7 @@ def test_cohort_sensor_units_differ(cohort):
     assert len({tuple(z) for z in zeros}) == 3
 
 
+@pytest.mark.slow
 def test_cohort_regenerates_byte_identical(cohort, tmp_path):
     out, _ = cohort
     generate_cohort(tmp_path / "again", 3, seed=11, progress=False, **FAST)
@@ -715,6 +725,7 @@ def test_generate_unwritable_parent_is_a_study_error(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_generate_keeps_other_datasets_beside_the_twin(tmp_path):
     # A folder the manifest does not list (data/real/ in the repository) is another data
     # set: regenerating the twin leaves it byte for byte as it was; a foreign *file* is
