@@ -274,7 +274,8 @@ def execute(nb, name: str, cwd: Path, env: dict | None = None, parameters: dict 
     RunError
         A cell raised: one paragraph naming the notebook, the cell and the error.
     """
-    from jupyter_client.manager import KernelManager
+    from jupyter_client.manager import AsyncKernelManager
+    from jupyter_core.utils import run_sync
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, DeadKernelError
 
@@ -298,7 +299,9 @@ def execute(nb, name: str, cwd: Path, env: dict | None = None, parameters: dict 
     kernel_env = {**os.environ, **(env or {})}
     kernel_env.pop("PYDEVD_USE_FRAME_EVAL", None)
     with tempfile.TemporaryDirectory(prefix="imubio-kernel-") as sockets:
-        km = KernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
+        # The async manager: its client waits for messages without blocking nbclient's loop, so
+        # nbclient's once-a-second check sees a kernel that died (a blocking client waits forever).
+        km = AsyncKernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
         client = NotebookClient(nb, km=km, timeout=timeout_s, kernel_name=KERNEL,
                                 record_timing=False, resources={"metadata": {"path": str(cwd)}})
         if kernels is not None:
@@ -316,7 +319,7 @@ def execute(nb, name: str, cwd: Path, env: dict | None = None, parameters: dict 
                 kernels.discard(km)
             if km.has_kernel:  # the client does not stop a kernel it was handed
                 with contextlib.suppress(Exception):
-                    km.shutdown_kernel(now=False)
+                    run_sync(km.shutdown_kernel)(now=False)
     _clean_metadata(nb)
     coalesce_streams(nb)
     return nb

@@ -198,3 +198,27 @@ def test_executed_notebook_is_byte_identical_across_runs(tmp_path):
         assert len(injected) == 1 and injected[0].id == runner.INJECTED_ID
         texts.append(nbformat.writes(done))
     assert texts[0] == texts[1]
+
+
+def test_a_kernel_that_dies_is_a_run_error_not_a_hang(tmp_path):
+    """A cell that kills its kernel (a crash in compiled code, os._exit) ends the run with one
+    line, rather than leaving it waiting for a reply that never comes."""
+    import threading
+
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("print('before')"),
+                                         nbformat.v4.new_code_cell("import os\nos._exit(3)"),
+                                         nbformat.v4.new_code_cell("print('never')")])
+    outcome = {}
+
+    def run():
+        try:
+            runner.execute(nb, "dies.ipynb", tmp_path, timeout_s=600)
+        except Exception as err:  # noqa: BLE001 - what the run raised is the outcome
+            outcome["error"] = err
+
+    worker = threading.Thread(target=run, daemon=True)
+    worker.start()
+    worker.join(timeout=120)  # nbclient checks the kernel once a second; 120 s is only a guard
+    assert not worker.is_alive(), "runner.execute still waits on a dead kernel"
+    assert isinstance(outcome.get("error"), runner.RunError), outcome
+    assert "dies.ipynb: its kernel died" in str(outcome["error"])
