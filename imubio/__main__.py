@@ -103,6 +103,8 @@ def _main(argv: list[str] | None = None) -> int:
     exp.add_argument("study", help="the study TOML file")
     exp.add_argument("--out", required=True, help="output folder (new, empty, or an earlier export's)")
     exp.add_argument("--to", choices=("opensim",), default="opensim", help="the target (default opensim)")
+    exp.add_argument("--sensor", help="for a study listing several sensors ([[sensors]]): whose trials to "
+                                      "export (docs/sessions.md)")
     exp.add_argument("--quiet", action="store_true", help="no progress output")
 
     ini = sub.add_parser("init", help="write the suite (notebooks, the twin's data) into a folder of your own",
@@ -163,8 +165,10 @@ def _main(argv: list[str] | None = None) -> int:
                 print(f"imubio run: wrote {out}", file=sys.stderr)
         elif args.command == "export":
             from imubio.opensim_export import export_opensim
+            from imubio.study import load_study
 
-            written = export_opensim(args.study, args.out, progress=not args.quiet)
+            written = export_opensim(load_study(args.study, sensor=args.sensor), args.out,
+                                     progress=not args.quiet)
             if not args.quiet:
                 print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
         elif args.command == "cohort":

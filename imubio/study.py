@@ -359,8 +359,9 @@ def load_study(path: str | os.PathLike | None = None, sensor: str | None = None)
         sensor = sensor if sensor is not None else os.environ.get(SENSOR_ENV) or None
         if sensor is None and len(docs) > 1:
             raise StudyError(f"{where} lists the sensors {', '.join(docs)}; say whose study to read "
-                             f"(load_study(path, sensor=...), or {SENSOR_ENV}=NAME), or read them all "
-                             "with imubio.session.load_session")
+                             f"({SENSOR_ENV}=NAME for a notebook, --sensor NAME for imubio export, "
+                             "load_study(path, sensor=NAME) in Python), or read them all with "
+                             "imubio.session.load_session (imubio run runs every sensor)")
         name = sensor if sensor is not None else next(iter(docs))
         if name not in docs:
             raise StudyError(f"{where} has no sensor {name!r}; it lists {', '.join(docs)}"

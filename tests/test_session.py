@@ -200,3 +200,19 @@ def test_run_on_the_knee_session_writes_each_sensor_and_the_joint_report(tmp_pat
     doc = results.load(out / "results.json")
     assert set(doc["notebook_warnings"]) == {"09_knee_angles.ipynb"}
     assert "notebook_warnings" in doc["sensors"]["shank"]
+
+
+def test_export_takes_one_sensor_of_a_session_and_says_so_when_none_is_named(tmp_path):
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "imubio", "export", str(KNEE / "study_knee.toml"), "--quiet"]
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "none")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert "lists the sensors thigh, shank" in proc.stderr and "--sensor NAME" in proc.stderr
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "shank"), "--sensor", "shank"], capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    manifest = json.loads((tmp_path / "shank" / "opensim_export.json").read_text())
+    assert manifest["columns"] == ["tibia_r_imu"]
+    assert (tmp_path / "shank" / "sts_natural_1_orientations.sto").is_file()
