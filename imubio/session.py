@@ -92,6 +92,10 @@ def load_session(path: str | os.PathLike | None = None) -> Session:
         study = parse_study(doc, where)
         return Session(where, study.name, {study.sensor_name: study})
     studies = {name: parse_study(d, where, sensor=name) for name, d in sensor_docs(doc, where).items()}
+    if any(s.characterisation_only for s in studies.values()):
+        raise StudyError(f"{where}: the study lists [[sensors]] but no trials or static poses; several "
+                         "sensors share a session's trials. To characterise units alone, write one study "
+                         "per unit with [imu] and [characterisation] (docs/calibration.md)")
     return Session(where, str(doc.get("name", where.stem)), studies,
                    _joints(doc.get("joints", []), where, studies), listed=True)
 

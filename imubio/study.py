@@ -71,7 +71,9 @@ KEYS = {
 SENSOR_TABLES = KEYS["sensors"][1:]
 #: The environment variable naming whose study :func:`load_study` reads from a study of several sensors.
 SENSOR_ENV = "IMUBIO_SENSOR"
-_SENSOR_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+_SENSOR_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
+#: Names a sensor may not take: a run folder holds them beside the sensors' folders.
+_RESERVED_SENSOR_NAMES = ("figures",)
 #: The anatomical markers each segment kind's frame is built from (roles, in order).
 LANDMARKS = {
     "thigh": ("proximal", "lateral_distal", "medial_distal"),
@@ -530,10 +532,10 @@ def sensor_docs(doc: dict, where: Path) -> dict[str, dict]:
     out: dict[str, dict] = {}
     for i, entry in enumerate(sensors, 1):
         name = entry.get("name")
-        if not isinstance(name, str) or not _SENSOR_NAME.match(name):
+        if not isinstance(name, str) or not _SENSOR_NAME.match(name) or name in _RESERVED_SENSOR_NAMES:
             raise StudyError(f"{where}: sensor {i} of [[sensors]] has name = {name!r}; give each sensor "
-                             "a name of letters, digits, '_', '-' or '.' (it names the sensor's folder "
-                             "in a run), e.g. name = \"thigh\"")
+                             "a name of letters, digits, '_' or '-' (it names the sensor's folder in a "
+                             "run, beside figures/, so not 'figures'), e.g. name = \"thigh\"")
         if name in out:
             raise StudyError(f"{where}: two sensors of [[sensors]] are named {name!r}; give each its own")
         try:

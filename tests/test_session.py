@@ -87,6 +87,10 @@ def _session_file(tmp_path) -> Path:
     (lambda b: b.replace('name = "shank"', 'name = "thigh"'), r"two sensors of \[\[sensors\]\] are named 'thigh'"),
     (lambda b: b.replace('name = "shank"', 'name = "left shank"'),
      r"sensor 2 of \[\[sensors\]\] has name = 'left shank'"),
+    (lambda b: b.replace('name = "shank"', 'name = "figures"'), r"sensor 2 .*so not 'figures'"),
+    (lambda b: b[:b.index("[poses]")] + b[b.index("[[joints]]"):].replace("[[joints]]", "# no joints").replace(
+        "joint = ", "# ").replace("proximal = ", "# ").replace("distal = ", "# "),
+     r"lists \[\[sensors\]\] but no trials or static poses"),
     (lambda b: b.replace('[[sensors]]\nname = "thigh"', '[imu]\nsource = "c3d"\n\n[[sensors]]\nname = "thigh"', 1),
      r"\[imu\] belongs to a sensor: move it"),
     (lambda b: b.replace('\n[sensors.imu]\nsource = "c3d"\nunits = "V"\naccel_channels = ["SHK_AX"', '\n[sensors.imx]\n'
