@@ -569,7 +569,7 @@ def align_from_motion(
     >>> print(f"lag {al.lag_s * 1e3:.1f} ms; error {err:.2f}°, predicted {al.predicted_error_deg:.2f}°")
     lag 4.1 ms; error 0.04°, predicted 0.04°
     """
-    from imubio.signals import estimate_lag, resample
+    from imubio.signals import Resampler, estimate_lag, resample
 
     t_ref, w_ref = _check_series(t_ref, omega_ref_B, "reference")
     t_imu, w_imu = _check_series(t_imu, omega_imu_S, "IMU")
@@ -581,12 +581,14 @@ def align_from_motion(
             f"{t_imu[0]:.3f}–{t_imu[-1]:.3f} s: they hardly overlap. Put both on one clock.")
     t_c = t0 + np.arange(int(np.floor((t1 - t0) * fs + 1e-9)) + 1) / fs
     b_c = resample(t_ref, w_ref, t_c)
+    gyro = Resampler(t_imu, w_imu)  # the splines once, evaluated at every lag tried
 
     def imu_at(lag):
-        return resample(t_imu, w_imu, t_c + lag)  # NaN outside the IMU's span
+        return gyro(t_c + lag)  # NaN outside the IMU's span
 
+    a_0 = imu_at(0.0)
     # 2. lag on |omega|
-    lag0 = (estimate_lag(np.linalg.norm(b_c, axis=1), np.linalg.norm(imu_at(0.0), axis=1), fs,
+    lag0 = (estimate_lag(np.linalg.norm(b_c, axis=1), np.linalg.norm(a_0, axis=1), fs,
                          max_lag_s=max_lag_s) if lag_s is None else float(lag_s))
 
     def fit_at(lag):
@@ -607,7 +609,7 @@ def align_from_motion(
 
     # 3.–4. rotation, then the lag on three axes, then the rotation again
     fit = fit_at(lag0)[0]
-    lag = (estimate_lag(b_c, imu_at(0.0) @ fit.R_B_S.T, fs, max_lag_s=max_lag_s)
+    lag = (estimate_lag(b_c, a_0 @ fit.R_B_S.T, fs, max_lag_s=max_lag_s)
            if lag_s is None else float(lag_s))
     fit, a, b, bias = fit_at(lag)
     R = fit.R_B_S

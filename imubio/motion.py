@@ -457,8 +457,8 @@ def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlig
     t, R, bias = segment.time, aligned.R_B_S, aligned.bias_S
     t_imu = t + aligned.lag_s
     w_ref = segment.omega_B
-    shipped = signals.resample(imu.time, imu.omega_S, t)
-    at_lag = signals.resample(imu.time, imu.omega_S, t_imu)
+    gyro = signals.Resampler(imu.time, imu.omega_S)
+    shipped, at_lag = gyro(t), gyro(t_imu)
     filtered = signals.lowpass(imu.omega_S - bias, imu.fs, cutoff_hz)
     imu_B = {"as shipped": shipped, "aligned": at_lag @ R.T, "bias removed": (at_lag - bias) @ R.T,
              "low-pass": signals.resample(imu.time, filtered, t_imu) @ R.T}

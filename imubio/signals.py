@@ -8,6 +8,7 @@ computation touches a NaN sample.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,6 +21,7 @@ __all__ = [
     "lowpass",
     "derivative",
     "resample",
+    "Resampler",
     "estimate_lag",
     "estimate_lag_multi",
     "residual_analysis",
@@ -33,7 +35,18 @@ def _check_fs(fs: float) -> float:
     return fs
 
 
-def _butter_sos(fs: float, cutoff: float, order: int, two_pass_correction: bool):
+def _butter_sos(fs: float, cutoff: float, order: int, two_pass_correction: bool) -> tuple[NDArray, NDArray]:
+    """(sos, zi) of the low-pass: its sections and ``signal.sosfilt_zi`` of them, read-only."""
+    return _design(float(fs), float(cutoff), order, bool(two_pass_correction))
+
+
+@functools.lru_cache(maxsize=512)
+def _design(fs: float, cutoff: float, order, two_pass_correction: bool) -> tuple[NDArray, NDArray]:
+    """(sos, zi): the Butterworth sections and ``signal.sosfilt_zi`` of them, both read-only.
+
+    Cached: a residual analysis or a study's trials ask for the same few filters again and
+    again, and designing one (``signal.butter``) costs more than running it on a trial.
+    """
     nyq = fs / 2.0
     cutoff = float(cutoff)
     if not (0 < cutoff < nyq):
@@ -49,7 +62,24 @@ def _butter_sos(fs: float, cutoff: float, order: int, two_pass_correction: bool)
         # That is 1/2 at f = cutoff when tan(pi fd/fs) = tan(pi cutoff/fs) / (sqrt2 - 1)^(1/(2n)).
         c = (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
         design = fs / np.pi * np.arctan(np.tan(np.pi * cutoff / fs) / c)
-    return signal.butter(order, design, btype="low", fs=fs, output="sos")
+    sos = signal.butter(order, design, btype="low", fs=fs, output="sos")
+    zi = signal.sosfilt_zi(sos)
+    sos.setflags(write=False)
+    zi.setflags(write=False)
+    return sos, zi
+
+
+def _filtfilt(sos: NDArray, zi: NDArray, x: NDArray) -> NDArray:
+    """``signal.sosfiltfilt(sos, x, axis=0)`` with its default odd padding, given ``zi =
+    signal.sosfilt_zi(sos)`` (from the design cache): the same operations in the same order,
+    so the same numbers, without solving for the initial conditions at every call."""
+    pad = _padlen(sos)
+    sos = np.array(sos)  # a writable copy (scipy's sosfilt wants one; the cache's are read-only)
+    ext = np.concatenate([2.0 * x[:1] - x[pad:0:-1], x, 2.0 * x[-1:] - x[-2:-pad - 2:-1]], axis=0)
+    zi = zi.reshape((len(sos), 2) + (1,) * (x.ndim - 1))
+    y, _ = signal.sosfilt(sos, ext, axis=0, zi=zi * ext[:1])
+    y, _ = signal.sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1:])
+    return y[::-1][pad:-pad]
 
 
 def _padlen(sos: NDArray) -> int:
@@ -118,14 +148,14 @@ def lowpass(
             "pass through gaps. Fill them first (imubio.markers.fill_gaps) or filter "
             "each gap-free stretch on its own."
         )
-    sos = _butter_sos(fs, cutoff, order, two_pass_correction)
+    sos, zi = _butter_sos(fs, cutoff, order, two_pass_correction)
     padlen = _padlen(sos)
     if x.shape[0] <= padlen:
         raise DegenerateInputError(
             f"x has {x.shape[0]} samples; this filter needs more than {padlen} "
             "(its edge padding). Give a longer recording or a lower order."
         )
-    return signal.sosfiltfilt(sos, x, axis=0)
+    return _filtfilt(sos, zi, x)
 
 
 def true_runs(mask: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -174,12 +204,16 @@ def lowpass_runs(x: ArrayLike, fs: float, cutoff: float, order: int = 2) -> NDAr
     x = np.asarray(x, dtype=float)
     flat = x.reshape(x.shape[0], -1)
     out = np.full_like(flat, np.nan)
-    sos = _butter_sos(_check_fs(fs), cutoff, order, True)
+    sos, zi = _butter_sos(_check_fs(fs), cutoff, order, True)
     padlen = _padlen(sos)
-    for j in range(flat.shape[1]):  # loops over channels and gaps, never over samples
-        for start, stop in zip(*true_runs(np.isfinite(flat[:, j]))):
+    finite = np.isfinite(flat)
+    groups: dict[bytes, list[int]] = {}  # channels with the same gaps are filtered together
+    for j in range(flat.shape[1]):
+        groups.setdefault(np.packbits(finite[:, j]).tobytes(), []).append(j)
+    for cols in groups.values():  # loops over channel groups and gaps, never over samples
+        for start, stop in zip(*true_runs(finite[:, cols[0]])):
             if stop - start > padlen:
-                out[start:stop, j] = signal.sosfiltfilt(sos, flat[start:stop, j])
+                out[start:stop, cols] = _filtfilt(sos, zi, flat[start:stop, cols])
     return out.reshape(x.shape)
 
 
@@ -273,51 +307,94 @@ def resample(t_in: ArrayLike, x: ArrayLike, t_out: ArrayLike) -> NDArray[np.floa
     >>> np.round(resample(t_in, x, t_out), 6)
     array([0.012   , 0.030995,      nan])
     """
-    t_in = np.asarray(t_in, dtype=float)
-    x = np.asarray(x, dtype=float)
-    t_out = np.asarray(t_out, dtype=float)
-    if t_in.ndim != 1 or x.shape[:1] != t_in.shape:
-        raise DegenerateInputError(
-            f"t_in has shape {t_in.shape} and x {x.shape}; expected t_in (N,) and x (N, ...)."
-        )
-    if t_out.ndim != 1:
-        raise DegenerateInputError(f"t_out has shape {t_out.shape}; expected (K,).")
-    if t_in.size < 2:
-        raise DegenerateInputError(f"t_in has {t_in.size} samples; resampling needs at least 2.")
-    dt = np.diff(t_in)
-    if not (np.isfinite(t_in).all() and (dt > 0).all()):
-        raise DegenerateInputError(
-            "t_in must be finite and strictly increasing; sort it or drop repeated times."
-        )
-    tail = x.shape[1:]
-    X = x.reshape(x.shape[0], -1)
-    out = np.full((t_out.size, X.shape[1]), np.nan)
-    tol = 1e-9 * dt.min()
-    inside = (t_out >= t_in[0] - tol) & (t_out <= t_in[-1] + tol)
-    te = np.clip(t_out[inside], t_in[0], t_in[-1])
-    # interval index of each output time: t_in[j] <= te <= t_in[j+1]
-    j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
-    on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
-    on_knot_next = t_in[j + 1] == te
-    nanmask = np.isnan(X)
-    groups: dict[bytes, list[int]] = {}
-    for c in range(X.shape[1]):
-        groups.setdefault(np.packbits(nanmask[:, c]).tobytes(), []).append(c)
-    for cols in groups.values():
-        miss = nanmask[:, cols[0]]
-        ok = ~miss
-        if ok.sum() < 2:
-            continue
-        if ok.sum() == 2:
-            vals = np.stack([np.interp(te, t_in[ok], X[ok, c]) for c in cols], axis=1)
-        else:
-            vals = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)(te)
-        bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
-        vals[bad] = np.nan
-        sub = out[inside]
-        sub[:, cols] = vals
-        out[inside] = sub
-    return out.reshape((t_out.size,) + tail)
+    return Resampler(t_in, x)(t_out)
+
+
+class Resampler:
+    """:func:`resample` in two steps: the splines built once, evaluated at any times.
+
+    ``Resampler(t_in, x)(t_out)`` is ``resample(t_in, x, t_out)``, number for number; use it
+    when one signal is put on several time bases (e.g. the gyro at the optical times with
+    and without a lag), so its splines are built once. One not-a-knot cubic spline serves
+    every channel with the same missing samples (``CubicSpline`` with ``axis=0``).
+
+    Parameters
+    ----------
+    t_in : array_like, shape (N,)
+        Strictly increasing sample times [s].
+    x : array_like, shape (N, ...)
+        Samples at ``t_in``; NaN = missing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t_in = np.arange(6) / 100.0
+    >>> spline = Resampler(t_in, np.sin(t_in))
+    >>> bool(np.array_equal(spline([0.012, 0.031]), resample(t_in, np.sin(t_in), [0.012, 0.031])))
+    True
+    """
+
+    def __init__(self, t_in: ArrayLike, x: ArrayLike):
+        t_in = np.asarray(t_in, dtype=float)
+        x = np.asarray(x, dtype=float)
+        if t_in.ndim != 1 or x.shape[:1] != t_in.shape:
+            raise DegenerateInputError(
+                f"t_in has shape {t_in.shape} and x {x.shape}; expected t_in (N,) and x (N, ...)."
+            )
+        if t_in.size < 2:
+            raise DegenerateInputError(f"t_in has {t_in.size} samples; resampling needs at least 2.")
+        dt = np.diff(t_in)
+        if not (np.isfinite(t_in).all() and (dt > 0).all()):
+            raise DegenerateInputError(
+                "t_in must be finite and strictly increasing; sort it or drop repeated times."
+            )
+        self.t_in, self.tail, self.tol = t_in, x.shape[1:], 1e-9 * dt.min()
+        X = x.reshape(x.shape[0], -1)
+        self.width = X.shape[1]
+        nanmask = np.isnan(X)
+        groups: dict[bytes, list[int]] = {}
+        for c in range(X.shape[1]):
+            groups.setdefault(np.packbits(nanmask[:, c]).tobytes(), []).append(c)
+        self.groups = []  # (columns, missing mask, evaluator or None when < 2 samples)
+        for cols in groups.values():
+            miss = nanmask[:, cols[0]]
+            ok = ~miss
+            if ok.sum() < 2:
+                continue
+            if ok.sum() == 2:
+                t2, X2 = t_in[ok], X[ok][:, cols]
+
+                def f(te, t2=t2, X2=X2):
+                    return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
+            else:
+                f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
+            self.groups.append((cols, miss, f))
+
+    def __call__(self, t_out: ArrayLike) -> NDArray[np.float64]:
+        """The signal at ``t_out`` (shape (K,), any order): shape (K, ...), NaN as :func:`resample`."""
+        t_out = np.asarray(t_out, dtype=float)
+        if t_out.ndim != 1:
+            raise DegenerateInputError(f"t_out has shape {t_out.shape}; expected (K,).")
+        t_in, tol = self.t_in, self.tol
+        out = np.full((t_out.size, self.width), np.nan)
+        inside = (t_out >= t_in[0] - tol) & (t_out <= t_in[-1] + tol)
+        te = np.clip(t_out[inside], t_in[0], t_in[-1])
+        # interval index of each output time: t_in[j] <= te <= t_in[j+1]
+        j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
+        on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
+        on_knot_next = t_in[j + 1] == te
+        every = inside.all()
+        for cols, miss, f in self.groups:
+            vals = f(te)
+            bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
+            vals[bad] = np.nan
+            if every:
+                out[:, cols] = vals
+            else:
+                sub = out[inside]
+                sub[:, cols] = vals
+                out[inside] = sub
+        return out.reshape((t_out.size,) + self.tail)
 
 
 def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArray, NDArray]:
