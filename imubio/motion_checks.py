@@ -144,9 +144,56 @@ def lag_scan(t_ref: np.ndarray, m_ref: np.ndarray, t_imu: np.ndarray, m_imu: np.
     return out
 
 
+def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
+    """:func:`lag_scan` by cross-correlation, when the lags step by the reference's own
+    sample interval and its clock is uniform; None otherwise.
+
+    The gyro's |ω| is interpolated once, on the reference's grid extended by the lag window,
+    so that the pair (i, k) is sample i of the reference against grid sample i + k; the
+    per-lag sums of Pearson's r (pair counts, sums, squares and products over the valid
+    pairs) are correlations of those two series (``scipy.signal.correlate``, by FFT). The
+    same pairs and interpolated values as the loop, so the same r up to rounding
+    (the grid's times differ from ``t_ref + lag`` by ~1e-15 s).
+    """
+    from scipy.signal import correlate
+
+    n, step = t_ref.size, float(lags[1] - lags[0]) if lags.size > 1 else 0.0
+    if n < 20 or step <= 0 or not np.allclose(np.diff(lags), step, rtol=1e-9, atol=0):
+        return None
+    grid = t_ref[0] + np.arange(n) * step
+    if np.abs(t_ref - grid).max() > 1e-6 * step:
+        return None
+    ok_imu = np.isfinite(m_imu)
+    ti, mi = t_imu[ok_imu], m_imu[ok_imu]
+    if ti.size < 2 or np.isfinite(m_ref).sum() < 20:
+        return np.full(lags.size, np.nan)
+    t_e = t_ref[0] + lags[0] + np.arange(n + lags.size - 1) * step
+    b = np.interp(t_e, ti, mi)
+    vb = (t_e >= ti[0]) & (t_e <= ti[-1])
+    va = np.isfinite(m_ref)
+    a0 = np.where(va, m_ref - np.mean(m_ref[va]), 0.0)
+    b0 = np.where(vb, b - np.mean(b[vb]) if vb.any() else 0.0, 0.0)
+    fa, fb = va.astype(float), vb.astype(float)
+
+    def corr(x, y):  # z[k] = sum_i x[i + k] y[i]
+        return correlate(x, y, mode="valid")
+
+    cnt = np.rint(corr(fb, fa))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sa, sb = corr(fb, a0) / cnt, corr(b0, fa) / cnt
+        var_a = corr(fb, a0 * a0) / cnt - sa * sa
+        var_b = corr(b0 * b0, fa) / cnt - sb * sb
+        r = (corr(b0, a0) / cnt - sa * sb) / np.sqrt(var_a * var_b)
+    # a constant stretch has zero variance; by FFT it comes out as rounding noise instead
+    flat = (var_a <= 1e-12 * np.mean(a0[va] ** 2)) | (var_b <= 1e-12 * np.mean(b0[vb] ** 2))
+    return np.where((cnt >= 20) & ~flat, r, np.nan)
+
+
 def _best(t_ref, m_ref, t_imu, m_imu, window_s: float, step_s: float):
     lags = np.arange(-window_s, window_s + 0.5 * step_s, step_s)
-    r = lag_scan(t_ref, m_ref, t_imu, m_imu, lags)
+    r = _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags)
+    if r is None:  # a clock that is not uniform, or lags coarser than the samples
+        r = lag_scan(t_ref, m_ref, t_imu, m_imu, lags)
     if not np.isfinite(r).any():
         return 0.0, float("nan"), lags, r
     k = int(np.nanargmax(r))

@@ -69,6 +69,29 @@ def test_broad_trials_pass_every_motion_check():
         assert not caught and result.warnings == (), [str(w.message) for w in caught]
 
 
+def test_lag_scan_by_cross_correlation_matches_the_loop_over_lags():
+    """motion_matches scans ±1 s of lags by FFT correlation; the loop (one np.interp a lag) is
+    the reference: the same pairs, so the same r to rounding, with gaps and at the edges."""
+    from imubio import motion_checks
+
+    study = load_study(BROAD / "study_24.toml")
+    rec = study.trials[0]
+    imu, seg = motion.imu_rates(study, rec), motion.segment_orientation(study, rec)
+    m_ref, m_imu = np.linalg.norm(seg.omega_B, axis=1), np.linalg.norm(imu.omega_S, axis=1)
+    m_ref[500:800] = np.nan  # a dropout of the rigid body
+    step = 1.0 / seg.fs
+    lags = np.arange(-1.0, 1.0 + 0.5 * step, step)
+    for shift in (0.0, 0.31, -0.77):  # the IMU clock moved: pairs drop out at one end
+        loop = motion_checks.lag_scan(seg.time, m_ref, imu.time + shift, m_imu, lags)
+        fast = motion_checks._lag_scan_uniform(seg.time, m_ref, imu.time + shift, m_imu, lags)
+        assert np.array_equal(np.isnan(loop), np.isnan(fast))
+        assert np.nanmax(np.abs(loop - fast)) < 1e-9  # r of 8000 pairs: rounding is ~1e-12
+        assert np.nanargmax(fast) == np.nanargmax(loop)
+    # a clock that is not uniform is left to the loop
+    jitter = seg.time + np.where(np.arange(seg.time.size) % 2, 1e-4, 0.0)
+    assert motion_checks._lag_scan_uniform(jitter, m_ref, imu.time, m_imu, lags) is None
+
+
 # --------------------------------------------------------------------- raw crashes (23.3)
 @pytest.mark.parametrize("dataset, column, axis", [("imu_acc", 1, "y"), ("imu_acc", 2, "z"), ("imu_gyr", 0, "x")])
 def test_nan_in_one_hdf5_imu_column_names_that_dataset_and_column(lab, dataset, column, axis):
