@@ -178,11 +178,11 @@ def fit_rotation(
     (True, (5,))
     """
     a, b, w = _check_pairs(v_S, v_B, weights)
-    C = (w[:, None, None] * b[:, :, None] * a[:, None, :]).sum(axis=0) / w.sum()  # eq. 2–3: C
+    C = (w[:, None] * b).T @ a / w.sum()  # eq. 2–3: C = Σ w_i b_i a_iᵀ / Σ w_i
     R, W, d = proper_rotation_svd(C)  # eq. 4–5: R = U diag(1, 1, det(UVᵀ)) Vᵀ
     # geometry of the directions in B (the fitted ones, less noisy than b alone)
     bh = a @ R.T
-    F = (w[:, None, None] * (np.eye(3) - bh[:, :, None] * bh[:, None, :])).sum(axis=0)
+    F = w.sum() * np.eye(3) - (w[:, None] * bh).T @ bh  # Σ w_i (I − bh_i bh_iᵀ)
     lam = np.linalg.eigvalsh(F)
     if lam[0] <= 1e-12 * lam[-1] or W[1] + d * W[2] <= 1e-12 * W[0]:
         raise DegenerateInputError(
@@ -405,8 +405,11 @@ def _integrated_time(g: np.ndarray, fs: float) -> float:
     """
     g = g - g.mean(axis=0)
     n = g.shape[0]
-    f = np.fft.rfft(g, n=2 * n, axis=0)
-    acf = np.fft.irfft((f * f.conj()).real, axis=0)[:n].sum(axis=1)
+    from scipy.fft import irfft, next_fast_len, rfft
+
+    m = next_fast_len(2 * n, real=True)  # any length >= 2n - 1 gives the linear (not circular) sums
+    f = rfft(g, n=m, axis=0)
+    acf = irfft((f * f.conj()).real, n=m, axis=0)[:n].sum(axis=1)
     rho = acf / acf[0]
     neg = np.flatnonzero(rho[1:] <= 0)
     stop = 1 + (neg[0] if neg.size else n - 1)
@@ -442,16 +445,14 @@ def _block_covariance(a, b, R, L, fit_bias):
     edges = np.append(np.arange(K) * L, n)
     c = (a - a.mean(axis=0) * fit_bias) @ R.T
     bb = b - b.mean(axis=0) * fit_bias
-    s_t = np.cross(c, bb - c)
-    blk = np.repeat(np.arange(K), np.diff(edges))
-    s_k = np.zeros((K, 3))
-    np.add.at(s_k, blk, s_t)
+    s_k = np.add.reduceat(np.cross(c, bb - c), edges[:-1], axis=0)  # block sums of the score
     # the cost's Hessian uses c·b, not |c|²: noise on the two sides is independent, so
-    # still samples (c and b pure noise) add no spurious information
-    F_t = (np.einsum("ni,ni->n", c, bb)[:, None, None] * np.eye(3)
-           - 0.5 * (c[:, :, None] * bb[:, None, :] + bb[:, :, None] * c[:, None, :]))
-    F_k = np.zeros((K, 3, 3))
-    np.add.at(F_k, blk, F_t)
+    # still samples (c and b pure noise) add no spurious information. Per block:
+    # F_k = tr(P_k) I − sym(P_k) with P_k = Σ c bᵀ over the block
+    P_k = np.add.reduceat((c[:, :, None] * bb[:, None, :]).reshape(n, 9), edges[:-1], axis=0)
+    P_k = P_k.reshape(K, 3, 3)
+    F_k = (np.trace(P_k, axis1=1, axis2=2)[:, None, None] * np.eye(3)
+           - 0.5 * (P_k + P_k.transpose(0, 2, 1)))
     lam, V = np.linalg.eigh(F_k.sum(axis=0))
     if lam[0] <= 0:
         raise DegenerateInputError(
