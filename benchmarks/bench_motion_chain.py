@@ -7,7 +7,7 @@ run to its end (27.5–30 s; the movement starts 5 s in), written to a temporary
 their own names with the shipped study file's keys: 22 trials, 10.6 min of data. (BROAD's 22
 original trials are 3–4 min each; only these two excerpts ship.)
 
-Timed, best of ``REPEATS`` (wall clock), both from the files:
+Timed, best of ``REPEATS`` (wall clock; the two take turns), both from the files:
 
 - ``pipeline.run`` on the study: per trial the IMU and pose files read, the motion checks,
   ω_B from the quaternions, the lag on |ω| and again on three axes, R_B_S with its block
@@ -114,23 +114,26 @@ def plain_trial(imu_file: Path, pose_file: Path, max_lag_s: float, cutoff_hz: fl
     return {"R_B_S": R_B_S, "lag_s": lag, "rmse_norm_deg_s": np.degrees(rmse)}
 
 
-def best_time(func):
-    best, out = np.inf, None
+def best_times(*funcs):
+    """Best wall time of each function over ``REPEATS`` rounds, the functions taking turns in
+    every round (so that a busy spell on a shared machine falls on both); the last outputs."""
+    best, outs = [np.inf] * len(funcs), [None] * len(funcs)
     for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        out = func()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+        for i, func in enumerate(funcs):
+            t0 = time.perf_counter()
+            outs[i] = func()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best, outs
 
 
 def main() -> None:
     with tempfile.TemporaryDirectory(prefix="imubio-bench-motion-") as tmp:
         study = load_study(write_study(Path(tmp)))
-        t_chain, result = best_time(lambda: pipeline.run(study))
-        cutoffs = dict(result.cutoff_hz)
-        t_plain, plain = best_time(lambda: {
-            rec.name: plain_trial(rec.hdf5, rec.pose, study.max_delay_s, cutoffs[rec.name])
-            for rec in study.sit_to_stand})
+        cutoffs = dict(pipeline.run(study).cutoff_hz)  # the plain chain filters at the same cut-off
+        (t_chain, t_plain), (result, plain) = best_times(
+            lambda: pipeline.run(study),
+            lambda: {rec.name: plain_trial(rec.hdf5, rec.pose, study.max_delay_s, cutoffs[rec.name])
+                     for rec in study.sit_to_stand})
     minutes = sum(c.time[-1] - c.time[0] for c in result.comparisons.values()) / 60
     print(f"{len(plain)} trials cut from BROAD's two excerpts ({minutes:.1f} min at 285.7 Hz), "
           f"best of {REPEATS}:")

@@ -175,8 +175,8 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     b0 = np.where(vb, b - np.mean(b[vb]) if vb.any() else 0.0, 0.0)
     fa, fb = va.astype(float), vb.astype(float)
 
-    def corr(x, y):  # z[k] = sum_i x[i + k] y[i]
-        return correlate(x, y, mode="valid")
+    def corr(x, y):  # z[k] = sum_i x[i + k] y[i]; by FFT (scipy's choice, direct, is 10x slower here)
+        return correlate(x, y, mode="valid", method="fft")
 
     cnt = np.rint(corr(fb, fa))
     with np.errstate(invalid="ignore", divide="ignore"):

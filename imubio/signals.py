@@ -71,11 +71,18 @@ def _design(fs: float, cutoff: float, order, two_pass_correction: bool) -> tuple
 
 def _filtfilt(sos: NDArray, zi: NDArray, x: NDArray) -> NDArray:
     """``signal.sosfiltfilt(sos, x, axis=0)`` with its default odd padding, given ``zi =
-    signal.sosfilt_zi(sos)`` (from the design cache): the same operations in the same order,
-    so the same numbers, without solving for the initial conditions at every call."""
+    signal.sosfilt_zi(sos)`` (from the design cache): the same passes with the same initial
+    conditions, without solving for them at every call."""
     pad = _padlen(sos)
     sos = np.array(sos)  # a writable copy (scipy's sosfilt wants one; the cache's are read-only)
     ext = np.concatenate([2.0 * x[:1] - x[pad:0:-1], x, 2.0 * x[-1:] - x[-2:-pad - 2:-1]], axis=0)
+    if len(sos) == 1:  # one biquad (order <= 2): lfilter runs it about twice as fast as
+        # sosfilt, the same recursion (direct form II transposed), equal to ~1e-15 relative
+        b, a = sos[0, :3], sos[0, 3:]
+        zi = zi[0].reshape((2,) + (1,) * (x.ndim - 1))
+        y, _ = signal.lfilter(b, a, ext, axis=0, zi=zi * ext[:1])
+        y, _ = signal.lfilter(b, a, y[::-1], axis=0, zi=zi * y[-1:])
+        return y[::-1][pad:-pad]
     zi = zi.reshape((len(sos), 2) + (1,) * (x.ndim - 1))
     y, _ = signal.sosfilt(sos, ext, axis=0, zi=zi * ext[:1])
     y, _ = signal.sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1:])
@@ -316,7 +323,8 @@ class Resampler:
     ``Resampler(t_in, x)(t_out)`` is ``resample(t_in, x, t_out)``, number for number; use it
     when one signal is put on several time bases (e.g. the gyro at the optical times with
     and without a lag), so its splines are built once. One not-a-knot cubic spline serves
-    every channel with the same missing samples (``CubicSpline`` with ``axis=0``).
+    every channel with the same missing samples (``make_interp_spline(k=3)`` with ``axis=0``:
+    the spline of ``CubicSpline``, equal to it to ~1e-15 relative, built about twice as fast).
 
     Parameters
     ----------
@@ -366,8 +374,10 @@ class Resampler:
 
                 def f(te, t2=t2, X2=X2):
                     return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
-            else:
+            elif ok.sum() == 3:  # not-a-knot through three points: the parabola
                 f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
+            else:  # the same not-a-knot cubic as a B-spline: built in about half the time
+                f = interpolate.make_interp_spline(t_in[ok], X[ok][:, cols], k=3, axis=0)
             self.groups.append((cols, miss, f))
 
     def __call__(self, t_out: ArrayLike) -> NDArray[np.float64]:
@@ -379,15 +389,17 @@ class Resampler:
         out = np.full((t_out.size, self.width), np.nan)
         inside = (t_out >= t_in[0] - tol) & (t_out <= t_in[-1] + tol)
         te = np.clip(t_out[inside], t_in[0], t_in[-1])
-        # interval index of each output time: t_in[j] <= te <= t_in[j+1]
-        j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
-        on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
-        on_knot_next = t_in[j + 1] == te
         every = inside.all()
+        j = None
         for cols, miss, f in self.groups:
             vals = f(te)
-            bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
-            vals[bad] = np.nan
+            if miss.any():  # NaN in every output interval with a missing sample at either end
+                if j is None:  # interval index of each output time: t_in[j] <= te <= t_in[j+1]
+                    j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
+                    on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
+                    on_knot_next = t_in[j + 1] == te
+                bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
+                vals[bad] = np.nan
             if every:
                 out[:, cols] = vals
             else:
