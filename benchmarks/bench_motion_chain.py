@@ -20,7 +20,8 @@ Timed, best of ``REPEATS`` (wall clock; the two take turns), both from the files
   that lag), and one common Butterworth low-pass (``sosfiltfilt``) of both at the cut-off
   the chain chose, RMSE of |ω| after it.
 
-Printed: both times and their ratio, and how far the two chains' numbers are apart (R_B_S
+Printed: both times (wall clock and the process's CPU time, which a busy machine
+sways less) and their ratios, and how far the two chains' numbers are apart (R_B_S
 in degrees, the lag in ms, the low-passed |ω| RMSE in °/s). Run: ``python
 benchmarks/bench_motion_chain.py``.
 """
@@ -115,31 +116,33 @@ def plain_trial(imu_file: Path, pose_file: Path, max_lag_s: float, cutoff_hz: fl
 
 
 def best_times(*funcs):
-    """Best wall time of each function over ``REPEATS`` rounds, the functions taking turns in
-    every round (so that a busy spell on a shared machine falls on both); the last outputs."""
-    best, outs = [np.inf] * len(funcs), [None] * len(funcs)
+    """Best wall and CPU (``time.process_time``) time of each function over ``REPEATS``
+    rounds, the functions taking turns in every round (so that a busy spell on a shared
+    machine falls on both); the last outputs."""
+    wall, cpu, outs = [np.inf] * len(funcs), [np.inf] * len(funcs), [None] * len(funcs)
     for _ in range(REPEATS):
         for i, func in enumerate(funcs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             outs[i] = func()
-            best[i] = min(best[i], time.perf_counter() - t0)
-    return best, outs
+            wall[i] = min(wall[i], time.perf_counter() - t0)
+            cpu[i] = min(cpu[i], time.process_time() - c0)
+    return wall, cpu, outs
 
 
 def main() -> None:
     with tempfile.TemporaryDirectory(prefix="imubio-bench-motion-") as tmp:
         study = load_study(write_study(Path(tmp)))
         cutoffs = dict(pipeline.run(study).cutoff_hz)  # the plain chain filters at the same cut-off
-        (t_chain, t_plain), (result, plain) = best_times(
+        (t_chain, t_plain), (c_chain, c_plain), (result, plain) = best_times(
             lambda: pipeline.run(study),
             lambda: {rec.name: plain_trial(rec.hdf5, rec.pose, study.max_delay_s, cutoffs[rec.name])
                      for rec in study.sit_to_stand})
     minutes = sum(c.time[-1] - c.time[0] for c in result.comparisons.values()) / 60
     print(f"{len(plain)} trials cut from BROAD's two excerpts ({minutes:.1f} min at 285.7 Hz), "
           f"best of {REPEATS}:")
-    print(f"  pipeline.run (motion chain) {t_chain:6.2f} s")
-    print(f"  plain numpy/scipy chain     {t_plain:6.2f} s")
-    print(f"  ratio chain/plain = {t_chain / t_plain:.2f}x")
+    print(f"  pipeline.run (motion chain) {t_chain:6.2f} s wall, {c_chain:6.2f} s CPU")
+    print(f"  plain numpy/scipy chain     {t_plain:6.2f} s wall, {c_plain:6.2f} s CPU")
+    print(f"  ratio chain/plain = {t_chain / t_plain:.2f}x wall, {c_chain / c_plain:.2f}x CPU")
     table = result.stage_table()
     d_rot = max(np.degrees(Rotation.from_matrix(result.alignments[n].R_B_S @ p["R_B_S"].T).magnitude())
                 for n, p in plain.items())

@@ -156,13 +156,17 @@ def lowpass(
             "each gap-free stretch on its own."
         )
     sos, zi = _butter_sos(fs, cutoff, order, two_pass_correction)
+    _check_length(x, sos)
+    return _filtfilt(sos, zi, x)
+
+
+def _check_length(x: NDArray, sos: NDArray) -> None:
     padlen = _padlen(sos)
     if x.shape[0] <= padlen:
         raise DegenerateInputError(
             f"x has {x.shape[0]} samples; this filter needs more than {padlen} "
             "(its edge padding). Give a longer recording or a lower order."
         )
-    return _filtfilt(sos, zi, x)
 
 
 def true_runs(mask: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -670,7 +674,13 @@ def residual_analysis(
             f"cutoffs has shape {grid.shape}; expected at least 4 increasing frequencies [Hz]."
         )
     if np.isfinite(x).all():
-        res = np.array([np.sqrt(np.mean((x - lowpass(x, fs, fc, order)) ** 2)) for fc in grid])
+        _check_length(x, _butter_sos(fs, grid[-1], order, True)[0])  # cut-off, order, length: as lowpass
+
+        def rms_residual(fc):  # lowpass's filter, without its checks at every cut-off
+            d = (x - _filtfilt(*_butter_sos(fs, fc, order, True), x)).ravel()
+            return np.sqrt(d @ d / d.size)
+
+        res = np.array([rms_residual(fc) for fc in grid])
     else:  # gaps: every gap-free stretch filtered on its own, the residual pooled over them all
         filtered = [lowpass_runs(x, fs, fc, order) for fc in grid]
         used = np.isfinite(filtered[0])
