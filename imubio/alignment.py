@@ -178,11 +178,11 @@ def fit_rotation(
     (True, (5,))
     """
     a, b, w = _check_pairs(v_S, v_B, weights)
-    C = (w[:, None] * b).T @ a / w.sum()  # eq. 2–3: C = Σ w_i b_i a_iᵀ / Σ w_i
+    C = np.einsum("n,ni,nj->ij", w, b, a) / w.sum()  # eq. 2–3: C = Σ w_i b_i a_iᵀ / Σ w_i
     R, W, d = proper_rotation_svd(C)  # eq. 4–5: R = U diag(1, 1, det(UVᵀ)) Vᵀ
     # geometry of the directions in B (the fitted ones, less noisy than b alone)
     bh = a @ R.T
-    F = w.sum() * np.eye(3) - (w[:, None] * bh).T @ bh  # Σ w_i (I − bh_i bh_iᵀ)
+    F = w.sum() * np.eye(3) - np.einsum("n,ni,nj->ij", w, bh, bh)  # Σ w_i (I − bh_i bh_iᵀ)
     lam = np.linalg.eigvalsh(F)
     if lam[0] <= 1e-12 * lam[-1] or W[1] + d * W[2] <= 1e-12 * W[0]:
         raise DegenerateInputError(

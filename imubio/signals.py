@@ -677,8 +677,7 @@ def residual_analysis(
         _check_length(x, _butter_sos(fs, grid[-1], order, True)[0])  # cut-off, order, length: as lowpass
 
         def rms_residual(fc):  # lowpass's filter, without its checks at every cut-off
-            d = (x - _filtfilt(*_butter_sos(fs, fc, order, True), x)).ravel()
-            return np.sqrt(d @ d / d.size)
+            return np.sqrt(np.mean((x - _filtfilt(*_butter_sos(fs, fc, order, True), x)) ** 2))
 
         res = np.array([rms_residual(fc) for fc in grid])
     else:  # gaps: every gap-free stretch filtered on its own, the residual pooled over them all
