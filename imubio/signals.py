@@ -74,19 +74,28 @@ def _filtfilt(sos: NDArray, zi: NDArray, x: NDArray) -> NDArray:
     signal.sosfilt_zi(sos)`` (from the design cache): the same passes with the same initial
     conditions, without solving for them at every call."""
     pad = _padlen(sos)
-    sos = np.array(sos)  # a writable copy (scipy's sosfilt wants one; the cache's are read-only)
-    ext = np.concatenate([2.0 * x[:1] - x[pad:0:-1], x, 2.0 * x[-1:] - x[-2:-pad - 2:-1]], axis=0)
+    return _two_passes(sos, zi, _odd_extension(x, pad))[pad:-pad]
+
+
+def _odd_extension(x: NDArray, pad: int) -> NDArray:
+    """``x`` extended at both ends by ``pad`` samples, odd about its end samples (sosfiltfilt's)."""
+    return np.concatenate([2.0 * x[:1] - x[pad:0:-1], x, 2.0 * x[-1:] - x[-2:-pad - 2:-1]], axis=0)
+
+
+def _two_passes(sos: NDArray, zi: NDArray, ext: NDArray) -> NDArray:
+    """Forward and backward pass of ``sos`` over the extended signal ``ext`` (axis 0)."""
     if len(sos) == 1:  # one biquad (order <= 2): lfilter runs it about twice as fast as
         # sosfilt, the same recursion (direct form II transposed), equal to ~1e-15 relative
         b, a = sos[0, :3], sos[0, 3:]
-        zi = zi[0].reshape((2,) + (1,) * (x.ndim - 1))
+        zi = zi[0].reshape((2,) + (1,) * (ext.ndim - 1))
         y, _ = signal.lfilter(b, a, ext, axis=0, zi=zi * ext[:1])
         y, _ = signal.lfilter(b, a, y[::-1], axis=0, zi=zi * y[-1:])
-        return y[::-1][pad:-pad]
-    zi = zi.reshape((len(sos), 2) + (1,) * (x.ndim - 1))
+        return y[::-1]
+    sos = np.array(sos)  # a writable copy (scipy's sosfilt wants one; the cache's are read-only)
+    zi = zi.reshape((len(sos), 2) + (1,) * (ext.ndim - 1))
     y, _ = signal.sosfilt(sos, ext, axis=0, zi=zi * ext[:1])
     y, _ = signal.sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1:])
-    return y[::-1][pad:-pad]
+    return y[::-1]
 
 
 def _padlen(sos: NDArray) -> int:
@@ -674,10 +683,13 @@ def residual_analysis(
             f"cutoffs has shape {grid.shape}; expected at least 4 increasing frequencies [Hz]."
         )
     if np.isfinite(x).all():
-        _check_length(x, _butter_sos(fs, grid[-1], order, True)[0])  # cut-off, order, length: as lowpass
+        sos = _butter_sos(fs, grid[-1], order, True)[0]
+        _check_length(x, sos)  # cut-off, order and length checked as lowpass does
+        pad = _padlen(sos)  # the same for every cut-off (it depends on the order only)
+        ext = _odd_extension(x, pad)
 
-        def rms_residual(fc):  # lowpass's filter, without its checks at every cut-off
-            return np.sqrt(np.mean((x - _filtfilt(*_butter_sos(fs, fc, order, True), x)) ** 2))
+        def rms_residual(fc):  # lowpass's filter on the one extension, without its checks
+            return np.sqrt(np.mean((x - _two_passes(*_butter_sos(fs, fc, order, True), ext)[pad:-pad]) ** 2))
 
         res = np.array([rms_residual(fc) for fc in grid])
     else:  # gaps: every gap-free stretch filtered on its own, the residual pooled over them all
