@@ -126,6 +126,52 @@ def test_resample_nan_only_in_intervals_touching_gap():
     assert np.isfinite(y[:, 1]).all()
 
 
+def test_resampler_is_scipys_not_a_knot_spline_built_once():
+    """Resampler (the splines once, evaluated at many times) against scipy's CubicSpline on
+    each gap-free column: the same not-a-knot cubic, so equal to rounding (~1e-15 of the
+    signal), NaN only in intervals touching a gap, and resample gives the same numbers."""
+    from scipy.interpolate import CubicSpline
+
+    from imubio.signals import Resampler
+
+    rng = np.random.default_rng(3)
+    t_in = np.cumsum(rng.uniform(0.8, 1.2, 300)) / 100.0  # uneven clock
+    x = rng.standard_normal((300, 3)).cumsum(axis=0)
+    x[120:125, 2] = np.nan
+    spline = Resampler(t_in, x)
+    for shift in (0.0, 0.0037, -0.0123):
+        t_out = t_in[5:-5] + shift
+        y = spline(t_out)
+        assert np.array_equal(y, resample(t_in, x, t_out), equal_nan=True)
+        for k in (0, 1):
+            assert np.abs(y[:, k] - CubicSpline(t_in, x[:, k])(t_out)).max() < 1e-12 * np.nanmax(np.abs(x))
+        ok = np.isfinite(x[:, 2])
+        ref = CubicSpline(t_in[ok], x[ok, 2])(t_out)
+        finite = np.isfinite(y[:, 2])
+        assert np.abs(y[finite, 2] - ref[finite]).max() < 1e-12 * np.nanmax(np.abs(x))
+        gap = (t_out > t_in[119]) & (t_out < t_in[125])
+        assert np.array_equal(~finite, gap)
+
+
+def test_residual_analysis_residuals_are_those_of_scipys_filtfilt():
+    """The residual at each cut-off against rms(x − sosfiltfilt(butter(x))) from scipy, with
+    the design written out here (the two-pass −3 dB correction): rounding only."""
+    from scipy.signal import butter, sosfiltfilt
+
+    rng = np.random.default_rng(8)
+    fs = 120.0
+    t = np.arange(3000) / fs
+    x = np.stack([np.sin(2 * np.pi * 0.7 * t + k) for k in range(4)], axis=1)
+    x += 1e-3 * rng.standard_normal(x.shape)
+    grid = np.arange(1.0, 30.0, 0.5)
+    _, res, _ = residual_analysis(x, fs, grid)
+    c = (np.sqrt(2.0) - 1.0) ** 0.25
+    ref = [np.sqrt(np.mean((x - sosfiltfilt(butter(2, fs / np.pi * np.arctan(np.tan(np.pi * fc / fs) / c),
+                                                     fs=fs, output="sos"), x, axis=0)) ** 2))
+           for fc in grid]
+    assert np.abs(res - ref).max() < 1e-12 * max(ref)
+
+
 def test_resample_bad_times_raise():
     with pytest.raises(DegenerateInputError, match="increasing"):
         resample([0.0, 1.0, 1.0], np.zeros(3), [0.5])
