@@ -178,11 +178,11 @@ def fit_rotation(
     (True, (5,))
     """
     a, b, w = _check_pairs(v_S, v_B, weights)
-    C = (w[:, None, None] * b[:, :, None] * a[:, None, :]).sum(axis=0) / w.sum()  # eq. 2–3: C
+    C = np.einsum("n,ni,nj->ij", w, b, a) / w.sum()  # eq. 2–3: C = Σ w_i b_i a_iᵀ / Σ w_i
     R, W, d = proper_rotation_svd(C)  # eq. 4–5: R = U diag(1, 1, det(UVᵀ)) Vᵀ
     # geometry of the directions in B (the fitted ones, less noisy than b alone)
     bh = a @ R.T
-    F = (w[:, None, None] * (np.eye(3) - bh[:, :, None] * bh[:, None, :])).sum(axis=0)
+    F = w.sum() * np.eye(3) - np.einsum("n,ni,nj->ij", w, bh, bh)  # Σ w_i (I − bh_i bh_iᵀ)
     lam = np.linalg.eigvalsh(F)
     if lam[0] <= 1e-12 * lam[-1] or W[1] + d * W[2] <= 1e-12 * W[0]:
         raise DegenerateInputError(
@@ -405,8 +405,11 @@ def _integrated_time(g: np.ndarray, fs: float) -> float:
     """
     g = g - g.mean(axis=0)
     n = g.shape[0]
-    f = np.fft.rfft(g, n=2 * n, axis=0)
-    acf = np.fft.irfft((f * f.conj()).real, axis=0)[:n].sum(axis=1)
+    from scipy.fft import irfft, next_fast_len, rfft
+
+    m = next_fast_len(2 * n, real=True)  # any length >= 2n - 1 gives the linear (not circular) sums
+    f = rfft(g, n=m, axis=0)
+    acf = irfft((f * f.conj()).real, n=m, axis=0)[:n].sum(axis=1)
     rho = acf / acf[0]
     neg = np.flatnonzero(rho[1:] <= 0)
     stop = 1 + (neg[0] if neg.size else n - 1)
@@ -442,16 +445,14 @@ def _block_covariance(a, b, R, L, fit_bias):
     edges = np.append(np.arange(K) * L, n)
     c = (a - a.mean(axis=0) * fit_bias) @ R.T
     bb = b - b.mean(axis=0) * fit_bias
-    s_t = np.cross(c, bb - c)
-    blk = np.repeat(np.arange(K), np.diff(edges))
-    s_k = np.zeros((K, 3))
-    np.add.at(s_k, blk, s_t)
+    s_k = np.add.reduceat(np.cross(c, bb - c), edges[:-1], axis=0)  # block sums of the score
     # the cost's Hessian uses c·b, not |c|²: noise on the two sides is independent, so
-    # still samples (c and b pure noise) add no spurious information
-    F_t = (np.einsum("ni,ni->n", c, bb)[:, None, None] * np.eye(3)
-           - 0.5 * (c[:, :, None] * bb[:, None, :] + bb[:, :, None] * c[:, None, :]))
-    F_k = np.zeros((K, 3, 3))
-    np.add.at(F_k, blk, F_t)
+    # still samples (c and b pure noise) add no spurious information. Per block:
+    # F_k = tr(P_k) I − sym(P_k) with P_k = Σ c bᵀ over the block
+    P_k = np.add.reduceat((c[:, :, None] * bb[:, None, :]).reshape(n, 9), edges[:-1], axis=0)
+    P_k = P_k.reshape(K, 3, 3)
+    F_k = (np.trace(P_k, axis1=1, axis2=2)[:, None, None] * np.eye(3)
+           - 0.5 * (P_k + P_k.transpose(0, 2, 1)))
     lam, V = np.linalg.eigh(F_k.sum(axis=0))
     if lam[0] <= 0:
         raise DegenerateInputError(
@@ -569,7 +570,7 @@ def align_from_motion(
     >>> print(f"lag {al.lag_s * 1e3:.1f} ms; error {err:.2f}°, predicted {al.predicted_error_deg:.2f}°")
     lag 4.1 ms; error 0.04°, predicted 0.04°
     """
-    from imubio.signals import estimate_lag, resample
+    from imubio.signals import Resampler, estimate_lag, resample
 
     t_ref, w_ref = _check_series(t_ref, omega_ref_B, "reference")
     t_imu, w_imu = _check_series(t_imu, omega_imu_S, "IMU")
@@ -581,12 +582,14 @@ def align_from_motion(
             f"{t_imu[0]:.3f}–{t_imu[-1]:.3f} s: they hardly overlap. Put both on one clock.")
     t_c = t0 + np.arange(int(np.floor((t1 - t0) * fs + 1e-9)) + 1) / fs
     b_c = resample(t_ref, w_ref, t_c)
+    gyro = Resampler(t_imu, w_imu)  # the splines once, evaluated at every lag tried
 
     def imu_at(lag):
-        return resample(t_imu, w_imu, t_c + lag)  # NaN outside the IMU's span
+        return gyro(t_c + lag)  # NaN outside the IMU's span
 
+    a_0 = imu_at(0.0)
     # 2. lag on |omega|
-    lag0 = (estimate_lag(np.linalg.norm(b_c, axis=1), np.linalg.norm(imu_at(0.0), axis=1), fs,
+    lag0 = (estimate_lag(np.linalg.norm(b_c, axis=1), np.linalg.norm(a_0, axis=1), fs,
                          max_lag_s=max_lag_s) if lag_s is None else float(lag_s))
 
     def fit_at(lag):
@@ -607,7 +610,7 @@ def align_from_motion(
 
     # 3.–4. rotation, then the lag on three axes, then the rotation again
     fit = fit_at(lag0)[0]
-    lag = (estimate_lag(b_c, imu_at(0.0) @ fit.R_B_S.T, fs, max_lag_s=max_lag_s)
+    lag = (estimate_lag(b_c, a_0 @ fit.R_B_S.T, fs, max_lag_s=max_lag_s)
            if lag_s is None else float(lag_s))
     fit, a, b, bias = fit_at(lag)
     R = fit.R_B_S
