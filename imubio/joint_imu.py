@@ -135,9 +135,16 @@ def imu_segment_orientation(result, name: str, *, offline: bool = False
     R_E_B : ndarray, shape (N, 3, 3) — the segment frame B in the filter's earth frame E
         (z up, heading the filter's own)
     """
+    time, fs, q_E_B = _imu_segment_quat(result, name, offline=offline)
+    return time, fs, rotations.matrix_from_quat(q_E_B)
+
+
+def _imu_segment_quat(result, name: str, *, offline: bool = False):
+    """:func:`imu_segment_orientation` as unit quaternions q_E_B = q_E_S ⊗ q_B_S* (N, 4)."""
     time, fs, omega_S, f_S = result.imu_in_si(name)
     q_E_S = orientation_vqf(omega_S, f_S, fs, offline=offline)
-    return time, fs, rotations.matrix_from_quat(q_E_S) @ result.R_B_S_of(name).T
+    q_B_S = rotations.quat_from_matrix(np.asarray(result.R_B_S_of(name), float))
+    return time, fs, rotations.quat_multiply(q_E_S, rotations.quat_conjugate(q_B_S))
 
 
 def still_start(time: np.ndarray, omega_dps: np.ndarray, name: str = "trial") -> slice:
@@ -180,8 +187,12 @@ def still_start(time: np.ndarray, omega_dps: np.ndarray, name: str = "trial") ->
 
 def _on(time_from, R, time_to):
     """Orientations R (N, 3, 3) at time_from resampled onto time_to (quaternion spline)."""
-    q = rotations.quat_unwrap(rotations.quat_from_matrix(R))
-    q = signals.resample(time_from, q, time_to)
+    return _on_quat(time_from, rotations.quat_from_matrix(R), time_to)
+
+
+def _on_quat(time_from, q, time_to):
+    """Orientations as quaternions q (N, 4) at time_from, as matrices on time_to (quaternion spline)."""
+    q = signals.resample(time_from, rotations.quat_unwrap(q), time_to)
     with np.errstate(invalid="ignore"):
         q = q / np.linalg.norm(q, axis=1, keepdims=True)
     out = np.full((len(time_to), 3, 3), np.nan)
@@ -256,9 +267,9 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     time_d, _, R_G_Bd = distal.segment_pose(name)
     if len(time_d) != len(time) or not np.allclose(time_d, time, atol=1e-9):
         R_G_Bd = _on(time_d, R_G_Bd, time)
-    t_p, _, R_E_Bp = imu_segment_orientation(proximal, name, offline=offline)
-    t_d, _, R_E_Bd = imu_segment_orientation(distal, name, offline=offline)
-    R_E_Bp, R_E_Bd = _on(t_p, R_E_Bp, time), _on(t_d, R_E_Bd, time)
+    t_p, _, q_E_Bp = _imu_segment_quat(proximal, name, offline=offline)
+    t_d, _, q_E_Bd = _imu_segment_quat(distal, name, offline=offline)
+    R_E_Bp, R_E_Bd = _on_quat(t_p, q_E_Bp, time), _on_quat(t_d, q_E_Bd, time)
     # the still start from both IMU segments' rates on the marker samples
     rates = []
     for R in (R_E_Bp, R_E_Bd):
