@@ -62,6 +62,9 @@ def _main(argv: list[str] | None = None) -> int:
     run.add_argument("--trial-figures", choices=("featured", "all"), default="featured",
                      help="per-trial figures for a few chosen trials (default; fast on many "
                           "trials) or for every trial")
+    run.add_argument("--record-goals", action="store_true",
+                     help="with ground truth: record missed goals in results.json instead of failing "
+                          "(the goals are set on the default twin; docs/goals.md)")
     run.add_argument("--quiet", action="store_true", help="no progress output")
 
     coh = sub.add_parser("cohort", help="run many studies and write a cohort table and notebook 06",
@@ -158,7 +161,8 @@ def _main(argv: list[str] | None = None) -> int:
             from imubio.runner import run_study
 
             out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
-                            html=not args.no_html, trial_figures=args.trial_figures)
+                            html=not args.no_html, trial_figures=args.trial_figures,
+                            assert_goals=not args.record_goals)
             if not args.quiet:
                 print(f"imubio run: wrote {out}", file=sys.stderr)
         elif args.command == "export":

@@ -171,7 +171,12 @@ def _cell_failure(nb, name: str, err) -> str:
         first = next((ln.strip() for ln in code[failed].source.splitlines()
                       if ln.strip() and not ln.strip().startswith("#")), "")
         where = f"notebook {name} failed in code cell {failed + 1} of {len(code)} (`{first[:70]}`)"
-    return f"{where}: {ename}: {evalue}"
+    hint = ""
+    if ename == "AssertionError" and evalue.startswith("goals missed"):
+        hint = ("\nThe goals (docs/goals.md) are the acceptance bar on the default twin; a study whose "
+                "ground_truth is another twin or your own may miss one. Rerun with --record-goals to record "
+                "them in results.json instead of stopping, or leave ground_truth out.")
+    return f"{where}: {ename}: {evalue}{hint}"
 
 
 class _Kernels:

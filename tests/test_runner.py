@@ -198,3 +198,32 @@ def test_executed_notebook_is_byte_identical_across_runs(tmp_path):
         assert len(injected) == 1 and injected[0].id == runner.INJECTED_ID
         texts.append(nbformat.writes(done))
     assert texts[0] == texts[1]
+
+
+def test_goal_miss_says_what_to_do():
+    """A missed goal stops ``imubio run`` with the way out: --record-goals, or no ground_truth."""
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("validation.require(goals)", outputs=[
+        nbformat.v4.new_output("error", ename="AssertionError", evalue="goals missed: delay_error_ms", traceback=[])])])
+    err = type("CellError", (Exception,), {"ename": "AssertionError", "evalue": "goals missed: delay_error_ms"})()
+    msg = runner._cell_failure(nb, "04_x.ipynb", err)
+    assert msg.startswith("notebook 04_x.ipynb failed in code cell 1 of 1 (`validation.require(goals)`)")
+    assert "goals missed: delay_error_ms" in msg and "--record-goals" in msg and "ground_truth" in msg
+    other = type("CellError", (Exception,), {"ename": "KeyError", "evalue": "'x'"})()
+    assert "--record-goals" not in runner._cell_failure(nb, "04_x.ipynb", other)
+
+
+def test_record_goals_flag_runs_without_asserting(monkeypatch, tmp_path):
+    """``imubio run --record-goals`` runs the study with the goals recorded, not asserted."""
+    from imubio.__main__ import main
+
+    seen = {}
+
+    def fake_run_study(study, out, **kw):
+        seen.update(kw)
+        return Path(out)
+
+    monkeypatch.setattr(runner, "run_study", fake_run_study)
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet", "--record-goals"]) == 0
+    assert seen["assert_goals"] is False
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    assert seen["assert_goals"] is True
