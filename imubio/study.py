@@ -356,6 +356,7 @@ def load_study(path: str | os.PathLike | None = None, sensor: str | None = None)
     where, doc = read_study_file(path)
     if "sensors" in doc:
         docs = sensor_docs(doc, where)
+        from_env = sensor is None and bool(os.environ.get(SENSOR_ENV))
         sensor = sensor if sensor is not None else os.environ.get(SENSOR_ENV) or None
         if sensor is None and len(docs) > 1:
             raise StudyError(f"{where} lists the sensors {', '.join(docs)}; say whose study to read "
@@ -363,7 +364,9 @@ def load_study(path: str | os.PathLike | None = None, sensor: str | None = None)
                              "with imubio.session.load_session")
         name = sensor if sensor is not None else next(iter(docs))
         if name not in docs:
-            raise StudyError(f"{where} has no sensor {name!r}; it lists {', '.join(docs)}"
+            given = f" ({SENSOR_ENV}={name})" if from_env else ""
+            todo = f"; set {SENSOR_ENV} to one of them" if from_env else ""
+            raise StudyError(f"{where} has no sensor {name!r}{given}; it lists {', '.join(docs)}{todo}"
                              + _Reader(doc, where).suggest(name, docs))
         return parse_study(docs[name], where, sensor=name)
     study = parse_study(doc, where)

@@ -67,6 +67,10 @@ def test_load_study_picks_one_sensor_by_argument_or_environment(monkeypatch):
     assert load_study(path, sensor="thigh").segment.kind == "thigh"
     with pytest.raises(StudyError, match="no sensor 'shnak'.*did you mean 'shank'"):
         load_study(path, sensor="shnak")
+    monkeypatch.setenv(SENSOR_ENV, "shnak")  # a wrong name in the environment is named as coming from it
+    with pytest.raises(StudyError, match=rf"no sensor 'shnak' \({SENSOR_ENV}=shnak\); it lists thigh, shank; "
+                                         rf"set {SENSOR_ENV} to one of them; did you mean 'shank'"):
+        load_study(path)
 
 
 def _session_file(tmp_path) -> Path:
