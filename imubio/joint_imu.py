@@ -322,7 +322,19 @@ def peak_flexion_agreement(trials: dict[str, JointTrial]) -> dict[str, float]:
 def compare_session(session, chains: dict, *, heading: str = "markers", offline: bool = False
                     ) -> dict[str, dict[str, JointTrial]]:
     """Every joint of a session (:class:`imubio.session.Session`) on every trial: by joint name,
-    then trial. ``chains`` holds each sensor's chain result by sensor name."""
+    then trial. ``chains`` holds each sensor's chain result by sensor name.
+
+    Raises
+    ------
+    StudyError
+        The session lists no joints (a study of one sensor, or sensors without ``[[joints]]``).
+    """
+    if not session.joints:
+        what = (f"lists the sensors {', '.join(session.sensors)} but no [[joints]]; add a [[joints]] "
+                "table naming the joint and its proximal and distal sensors" if session.listed else
+                "is a study of one sensor; joint angles need two sensors listed as [[sensors]] and a "
+                "[[joints]] between them")
+        raise StudyError(f"{session.path}: {what} (docs/sessions.md); notebook 09 compares joints")
     return {j.name: compare_joint(chains[j.proximal], chains[j.distal], joint=j.joint, heading=heading,
                                   offline=offline) for j in session.joints}
 

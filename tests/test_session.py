@@ -204,3 +204,19 @@ def test_run_on_the_knee_session_writes_each_sensor_and_the_joint_report(tmp_pat
     doc = results.load(out / "results.json")
     assert set(doc["notebook_warnings"]) == {"09_knee_angles.ipynb"}
     assert "notebook_warnings" in doc["sensors"]["shank"]
+
+
+def test_joint_report_refuses_a_session_without_joints(tmp_path):
+    """Notebook 09 on sensors without [[joints]], or on a one-sensor study, says what is missing
+    (before it would concatenate no joints into a bare pandas error)."""
+    from imubio.joint_imu import compare_session
+
+    path = _session_file(tmp_path)
+    body = path.read_text()
+    path.write_text(body[:body.index("[[joints]]")])
+    with pytest.raises(StudyError, match=r"knee.toml: lists the sensors thigh, shank but no \[\[joints\]\]; "
+                                         r"add a \[\[joints\]\] table"):
+        compare_session(load_session(path), {})
+    with pytest.raises(StudyError, match=r"study.toml: is a study of one sensor; joint angles need two "
+                                         r"sensors listed as \[\[sensors\]\]"):
+        compare_session(load_session(KNEE / "study.toml"), {})
