@@ -31,6 +31,22 @@ def _quiet_broken_pipe() -> int:
     return 141
 
 
+def _export_study(path: str, sensor: str | None):
+    """The one sensor's study ``imubio export`` writes: ``--sensor``, else ``$IMUBIO_SENSOR``, else
+    the study's only sensor; a session of several without either is refused naming them."""
+    from imubio.errors import StudyError
+    from imubio.session import load_session
+    from imubio.study import SENSOR_ENV, load_study
+
+    if sensor is None and not os.environ.get(SENSOR_ENV):
+        session = load_session(path)
+        if len(session.sensors) > 1:
+            raise StudyError(f"{session.path} lists the sensors {', '.join(session.sensors)}; "
+                             "`imubio export` writes one sensor's segment: give --sensor NAME, "
+                             "each into its own --out folder")
+    return load_study(path, sensor=sensor)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         code = _main(argv)
@@ -106,6 +122,8 @@ def _main(argv: list[str] | None = None) -> int:
     exp.add_argument("study", help="the study TOML file")
     exp.add_argument("--out", required=True, help="output folder (new, empty, or an earlier export's)")
     exp.add_argument("--to", choices=("opensim",), default="opensim", help="the target (default opensim)")
+    exp.add_argument("--sensor", default=None, metavar="NAME",
+                     help="for a study listing several [[sensors]]: whose segment to export (one a folder)")
     exp.add_argument("--quiet", action="store_true", help="no progress output")
 
     ini = sub.add_parser("init", help="write the suite (notebooks, the twin's data) into a folder of your own",
@@ -168,7 +186,7 @@ def _main(argv: list[str] | None = None) -> int:
         elif args.command == "export":
             from imubio.opensim_export import export_opensim
 
-            written = export_opensim(args.study, args.out, progress=not args.quiet)
+            written = export_opensim(_export_study(args.study, args.sensor), args.out, progress=not args.quiet)
             if not args.quiet:
                 print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
         elif args.command == "cohort":

@@ -220,3 +220,22 @@ def test_joint_report_refuses_a_session_without_joints(tmp_path):
     with pytest.raises(StudyError, match=r"study.toml: is a study of one sensor; joint angles need two "
                                          r"sensors listed as \[\[sensors\]\]"):
         compare_session(load_session(KNEE / "study.toml"), {})
+
+
+def test_export_of_a_session_names_its_sensors_and_takes_one(tmp_path, monkeypatch, capsys):
+    """``imubio export`` on a session of several sensors: refused naming them and --sensor
+    without one; with --sensor, that sensor's study is exported."""
+    from imubio import opensim_export
+    from imubio.__main__ import main
+
+    path = _session_file(tmp_path)
+    monkeypatch.delenv(SENSOR_ENV, raising=False)
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "lists the sensors thigh, shank; `imubio export` writes one sensor's segment: give --sensor NAME" in err
+    seen = []
+    monkeypatch.setattr(opensim_export, "export_opensim", lambda study, out, **kw: seen.append(study) or [])
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shank"]) == 0
+    assert seen[0].segment.kind == "shank"
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shnak"]) == 2
+    assert "no sensor 'shnak'; it lists thigh, shank; did you mean 'shank'" in capsys.readouterr().err
