@@ -145,6 +145,20 @@ class _Table:
         """1-based line of data row ``row`` (0-based)."""
         return self.layout.header_rows + row + 1
 
+    def _layout_hint(self, name: str) -> str:
+        """Why a column may be missing when the layout, not the name, is wrong: another
+        delimiter than the layout's, or names of several header rows read from fewer."""
+        lay = self.layout
+        seen = [d for d in ",;\t|" if d != lay.delimiter and len(self.names) == 1 and d in self.names[0]]
+        if seen:
+            return (f" (its first line holds no {lay.delimiter!r} but {seen[0]!r}: set delimiter = "
+                    f"{seen[0]!r} under [imu.layout], TableLayout.delimiter)")
+        rows = name.count("/") + 1
+        if rows > lay.header_rows and name.split("/")[0] in self.names:
+            return (f" (a name with '/' joins {rows} header rows; the layout reads {lay.header_rows}: "
+                    f"set header_rows = {rows} under [imu.layout], TableLayout.header_rows)")
+        return ""
+
     def index_of(self, name: str, role: str = "column") -> int:
         hits = [k for k, n in enumerate(self.names) if n == name]
         if len(hits) == 1:
@@ -154,7 +168,7 @@ class _Table:
                            f"{', '.join(str(k + 1) for k in hits)}); if the file has more rows of names "
                            "(sensor, then axis), set TableLayout.header_rows so they differ")
         near = [n for n in self.names if n.lower() == name.lower() or n.split("/")[-1] == name]
-        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        hint = f" (did you mean {near[0]!r}?)" if near else self._layout_hint(name)
         raise LabelError(f"{role} {name!r} not in {self.path}{hint}; it has "
                          f"{', '.join(self.names)}") from None
 

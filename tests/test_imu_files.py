@@ -290,3 +290,20 @@ def test_read_imu_csv_table_shape_errors(tmp_path):
                      layout=TableLayout(header_rows=2, time_column=None, rate_hz=1.0))
     with pytest.raises(CSVError, match=r"cannot be read as a table of 2 columns.*delimiter"):
         read_imu_csv(write(tmp_path, "time_s,gx\n0,1\n0.1,2,3,4\n"), "time_s", ["gx"])
+
+
+def test_read_imu_csv_names_a_layout_that_does_not_fit_the_file(tmp_path):
+    """A column missing because of the layout says which layout key to set."""
+    p = write(tmp_path, "clock;unit;unit\nt_ms;acc_x;gyr_x\n0;1.5;2.0\n2;2.5;2.1\n")
+    lay = TableLayout(header_rows=2, time_column="clock/t_ms", time_unit="ms")
+    with pytest.raises(LabelError, match=r"first line holds no ',' but ';': set delimiter = ';' under \[imu\.layout"):
+        read_imu_csv(p, channels=["unit/acc_x"], layout=lay)
+    lay = TableLayout(header_rows=1, time_column="clock/t_ms", time_unit="ms", delimiter=";")
+    with pytest.raises(LabelError, match=r"joins 2 header rows; the layout reads 1: set header_rows = 2"):
+        read_imu_csv(p, channels=["unit/acc_x"], layout=lay)
+    t, v = read_imu_csv(p, channels=["unit/acc_x"], layout=TableLayout(header_rows=2, time_column="clock/t_ms",
+                                                                       time_unit="ms", delimiter=";"))
+    np.testing.assert_array_equal(v[:, 0], [1.5, 2.5])
+    with pytest.raises(LabelError, match=r"column 'unit/acc_q' not in .*; it has clock/t_ms"):  # no hint to give
+        read_imu_csv(p, channels=["unit/acc_q"], layout=TableLayout(header_rows=2, time_column="clock/t_ms",
+                                                                    time_unit="ms", delimiter=";"))
