@@ -153,13 +153,31 @@ def bland_altman_peaks(table: pd.DataFrame) -> pd.Series:
                       "upper 95 % [°/s]": float(hi), "trials": int(np.isfinite(imu - mark).sum())})
 
 
+def subject_labels(table: pd.DataFrame) -> pd.Series:
+    """Whose each row is: the subject, or for a session of several sensors (a ``sensor``
+    column) ``"subject · sensor"``, so two units on one subject are never summarised as one.
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"subject": ["s1", "s1", "s2"], "sensor": ["thigh", "shank", None]})
+    >>> subject_labels(t).tolist()
+    ['s1 · thigh', 's1 · shank', 's2']
+    """
+    if "sensor" not in table:
+        return table["subject"].astype(str)
+    sensor = table["sensor"]
+    return table["subject"].astype(str).where(sensor.isna(), table["subject"].astype(str) + " · " + sensor.astype(str))
+
+
 def per_subject(table: pd.DataFrame) -> pd.DataFrame:
-    """One row per subject: its calibration figures and its worst trial's agreement."""
+    """One row per subject (per sensor of a session: :func:`subject_labels`): its calibration
+    figures and its worst trial's agreement."""
     agg = {"omega_B_rmse_deg_s": "max", "omega_B_r": "min", "f_com_B_rmse_m_s2": "max",
            "f_com_B_r": "min", "saturated_samples": "sum", "delay_gyro_s": "first",
            "delay_accel_s": "first", "R_B_S_error_deg": "first", "delay_gyro_error_ms": "first"}
     # a study aligned from motion has no COM force, accelerometer delay or truth: left out
-    return table.groupby("subject", sort=False).agg({k: v for k, v in agg.items() if k in table})
+    return table.groupby(subject_labels(table).rename("subject"), sort=False).agg(
+        {k: v for k, v in agg.items() if k in table})
 
 
 def outliers(table: pd.DataFrame, k: float = 3.0) -> pd.DataFrame:
@@ -169,7 +187,7 @@ def outliers(table: pd.DataFrame, k: float = 3.0) -> pd.DataFrame:
     bad subject does not hide itself by inflating the spread. Columns: subject, trial, the
     figure, its value, the cohort median and the threshold.
     """
-    rows = []
+    rows, who = [], subject_labels(table)
     for col in ("omega_B_rmse_deg_s", "f_com_B_rmse_m_s2"):
         if col not in table or not table[col].notna().any():
             continue  # no COM force in a cohort aligned from motion
@@ -178,7 +196,7 @@ def outliers(table: pd.DataFrame, k: float = 3.0) -> pd.DataFrame:
         mad = 1.4826 * float(np.nanmedian(np.abs(x - med)))
         limit = med + k * mad
         for i in np.flatnonzero(x > limit):
-            rows.append({"subject": table["subject"].iloc[i], "trial": table["trial"].iloc[i],
+            rows.append({"subject": who.iloc[i], "trial": table["trial"].iloc[i],
                          "figure": col, "value": float(x[i]), "median": med, "threshold": limit})
     return pd.DataFrame(rows, columns=["subject", "trial", "figure", "value", "median", "threshold"])
 

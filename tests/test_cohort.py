@@ -67,3 +67,27 @@ def test_cohort_outliers_flags_an_injected_one():
 def test_cohort_expand_studies_refuses_what_is_not_a_study(tmp_path):
     with pytest.raises(cohort.ImubioError, match="neither a study file"):
         cohort.expand_studies([tmp_path])
+
+
+def test_cohort_keeps_the_sensors_of_a_session_apart():
+    """A subject recorded as a session of two sensors is summarised per sensor: each unit's own
+    R_B_S error, delay and worst trial, not the first sensor's under the subject's name."""
+    one = cohort.read_table()
+    first = one[one["subject"] == one["subject"].iloc[0]]
+    thigh = first.assign(subject="lab", sensor="thigh")
+    shank = first.assign(subject="lab", sensor="shank", R_B_S_error_deg=first["R_B_S_error_deg"] + 1.0,
+                         delay_gyro_s=first["delay_gyro_s"] + 0.002,
+                         omega_B_rmse_deg_s=first["omega_B_rmse_deg_s"] * 3)
+    table = pd.concat([thigh, shank, one], ignore_index=True)
+    subjects = cohort.per_subject(table)
+    assert subjects.index[:2].tolist() == ["lab · thigh", "lab · shank"]
+    assert len(subjects) == 2 + one["subject"].nunique()
+    for name, part in (("lab · thigh", thigh), ("lab · shank", shank)):
+        row = subjects.loc[name]
+        assert row["R_B_S_error_deg"] == part["R_B_S_error_deg"].iloc[0]
+        assert row["delay_gyro_s"] == part["delay_gyro_s"].iloc[0]
+        assert row["omega_B_rmse_deg_s"] == part["omega_B_rmse_deg_s"].max()
+    pd.testing.assert_frame_equal(subjects.iloc[2:], cohort.per_subject(one))  # one-sensor subjects as before
+    table.loc[len(thigh), "omega_B_rmse_deg_s"] = 50 * table["omega_B_rmse_deg_s"].median()
+    hit = cohort.outliers(table).query("figure == 'omega_B_rmse_deg_s'")
+    assert "lab · shank" in hit["subject"].tolist()
