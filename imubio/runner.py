@@ -688,7 +688,8 @@ def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder,
                         chains[name] = chain_cache.compute(study, caches[name], progress=progress)
                 except ImubioError as err:
                     raise RunError(f"sensor {name!r}: {err}") from None
-            summary = results_mod.session_results(session, chains, joint_imu.compare_session(session, chains))
+            compared = joint_imu.compare_session(session, chains) if session.joints else {}
+            summary = results_mod.session_results(session, chains, compared)
             for name, paths in groups.items():
                 if paths:
                     (work / name / "figures").mkdir()
