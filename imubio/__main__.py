@@ -47,6 +47,22 @@ def _export_study(path: str, sensor: str | None):
     return load_study(path, sensor=sensor)
 
 
+def _say_warnings(out: Path) -> None:
+    """Print the run's warnings (``results.json``'s) on stderr: a mirrored segment frame or a
+    dead channel must not wait in a file for the user to open it (printed even with --quiet)."""
+    import json
+
+    try:
+        warned = json.loads((out / "results.json").read_text(encoding="utf-8")).get("warnings") or []
+    except (OSError, ValueError):
+        return
+    for text in warned:
+        print(f"imubio run: warning: {text}", file=sys.stderr)
+    if warned:
+        print(f"imubio run: {len(warned)} warning(s), kept in {out / 'results.json'} ('warnings'); "
+              "what each means: docs/errors.md", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         code = _main(argv)
@@ -183,6 +199,7 @@ def _main(argv: list[str] | None = None) -> int:
                             assert_goals=not args.record_goals)
             if not args.quiet:
                 print(f"imubio run: wrote {out}", file=sys.stderr)
+            _say_warnings(Path(out))
         elif args.command == "export":
             from imubio.opensim_export import export_opensim
 

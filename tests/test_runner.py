@@ -227,3 +227,23 @@ def test_record_goals_flag_runs_without_asserting(monkeypatch, tmp_path):
     assert seen["assert_goals"] is False
     assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet"]) == 0
     assert seen["assert_goals"] is True
+
+
+def test_run_prints_the_warnings_it_kept(monkeypatch, tmp_path, capsys):
+    """A run that warns (a mirrored segment frame) says so on the terminal, not only in results.json."""
+    import json
+
+    from imubio.__main__ import main
+
+    def fake_run_study(study, out, **kw):
+        Path(out).mkdir()
+        (Path(out) / "results.json").write_text(json.dumps({"warnings": ["the segment frame is mirrored"]}))
+        return Path(out)
+
+    monkeypatch.setattr(runner, "run_study", fake_run_study)
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "imubio run: warning: the segment frame is mirrored" in err and "1 warning(s), kept in" in err
+    monkeypatch.setattr(runner, "run_study", lambda study, out, **kw: Path(out))  # no results.json: nothing said
+    assert main(["run", "s.toml", "--out", str(tmp_path / "q"), "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().err
