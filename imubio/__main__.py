@@ -31,6 +31,22 @@ def _quiet_broken_pipe() -> int:
     return 141
 
 
+def _say_warnings(out: Path) -> None:
+    """Print the run's warnings (``results.json``'s) on stderr: a mirrored segment frame or a
+    dead channel must not wait in a file for the user to open it (printed even with --quiet)."""
+    import json
+
+    try:
+        warned = json.loads((out / "results.json").read_text(encoding="utf-8")).get("warnings") or []
+    except (OSError, ValueError):
+        return
+    for text in warned:
+        print(f"imubio run: warning: {text}", file=sys.stderr)
+    if warned:
+        print(f"imubio run: {len(warned)} warning(s), kept in {out / 'results.json'} ('warnings'); "
+              "what each means: docs/errors.md", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         code = _main(argv)
@@ -62,6 +78,9 @@ def _main(argv: list[str] | None = None) -> int:
     run.add_argument("--trial-figures", choices=("featured", "all"), default="featured",
                      help="per-trial figures for a few chosen trials (default; fast on many "
                           "trials) or for every trial")
+    run.add_argument("--record-goals", action="store_true",
+                     help="with ground truth: record missed goals in results.json instead of failing "
+                          "(the goals are set on the default twin; docs/goals.md)")
     run.add_argument("--quiet", action="store_true", help="no progress output")
 
     coh = sub.add_parser("cohort", help="run many studies and write a cohort table and notebook 06",
@@ -103,8 +122,8 @@ def _main(argv: list[str] | None = None) -> int:
     exp.add_argument("study", help="the study TOML file")
     exp.add_argument("--out", required=True, help="output folder (new, empty, or an earlier export's)")
     exp.add_argument("--to", choices=("opensim",), default="opensim", help="the target (default opensim)")
-    exp.add_argument("--sensor", help="for a study listing several sensors ([[sensors]]): whose trials to "
-                                      "export (docs/sessions.md)")
+    exp.add_argument("--sensor", default=None, metavar="NAME",
+                     help="for a study listing several [[sensors]]: whose segment to export (one a folder)")
     exp.add_argument("--quiet", action="store_true", help="no progress output")
 
     ini = sub.add_parser("init", help="write the suite (notebooks, the twin's data) into a folder of your own",
@@ -160,15 +179,16 @@ def _main(argv: list[str] | None = None) -> int:
             from imubio.runner import run_study
 
             out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
-                            html=not args.no_html, trial_figures=args.trial_figures)
+                            html=not args.no_html, trial_figures=args.trial_figures,
+                            assert_goals=not args.record_goals)
             if not args.quiet:
                 print(f"imubio run: wrote {out}", file=sys.stderr)
+            _say_warnings(Path(out))
         elif args.command == "export":
             from imubio.opensim_export import export_opensim
             from imubio.study import load_study
 
-            written = export_opensim(load_study(args.study, sensor=args.sensor), args.out,
-                                     progress=not args.quiet)
+            written = export_opensim(load_study(args.study, sensor=args.sensor), args.out, progress=not args.quiet)
             if not args.quiet:
                 print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
         elif args.command == "cohort":

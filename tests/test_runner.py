@@ -222,3 +222,52 @@ def test_a_kernel_that_dies_is_a_run_error_not_a_hang(tmp_path):
     assert not worker.is_alive(), "runner.execute still waits on a dead kernel"
     assert isinstance(outcome.get("error"), runner.RunError), outcome
     assert "dies.ipynb: its kernel died" in str(outcome["error"])
+
+
+def test_goal_miss_says_what_to_do():
+    """A missed goal stops ``imubio run`` with the way out: --record-goals, or no ground_truth."""
+    nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("validation.require(goals)", outputs=[
+        nbformat.v4.new_output("error", ename="AssertionError", evalue="goals missed: delay_error_ms", traceback=[])])])
+    err = type("CellError", (Exception,), {"ename": "AssertionError", "evalue": "goals missed: delay_error_ms"})()
+    msg = runner._cell_failure(nb, "04_x.ipynb", err)
+    assert msg.startswith("notebook 04_x.ipynb failed in code cell 1 of 1 (`validation.require(goals)`)")
+    assert "goals missed: delay_error_ms" in msg and "--record-goals" in msg and "ground_truth" in msg
+    other = type("CellError", (Exception,), {"ename": "KeyError", "evalue": "'x'"})()
+    assert "--record-goals" not in runner._cell_failure(nb, "04_x.ipynb", other)
+
+
+def test_record_goals_flag_runs_without_asserting(monkeypatch, tmp_path):
+    """``imubio run --record-goals`` runs the study with the goals recorded, not asserted."""
+    from imubio.__main__ import main
+
+    seen = {}
+
+    def fake_run_study(study, out, **kw):
+        seen.update(kw)
+        return Path(out)
+
+    monkeypatch.setattr(runner, "run_study", fake_run_study)
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet", "--record-goals"]) == 0
+    assert seen["assert_goals"] is False
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    assert seen["assert_goals"] is True
+
+
+def test_run_prints_the_warnings_it_kept(monkeypatch, tmp_path, capsys):
+    """A run that warns (a mirrored segment frame) says so on the terminal, not only in results.json."""
+    import json
+
+    from imubio.__main__ import main
+
+    def fake_run_study(study, out, **kw):
+        Path(out).mkdir()
+        (Path(out) / "results.json").write_text(json.dumps({"warnings": ["the segment frame is mirrored"]}))
+        return Path(out)
+
+    monkeypatch.setattr(runner, "run_study", fake_run_study)
+    assert main(["run", "s.toml", "--out", str(tmp_path / "r"), "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "imubio run: warning: the segment frame is mirrored" in err and "1 warning(s), kept in" in err
+    monkeypatch.setattr(runner, "run_study", lambda study, out, **kw: Path(out))  # no results.json: nothing said
+    assert main(["run", "s.toml", "--out", str(tmp_path / "q"), "--quiet"]) == 0
+    assert "warning" not in capsys.readouterr().err

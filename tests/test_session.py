@@ -67,6 +67,10 @@ def test_load_study_picks_one_sensor_by_argument_or_environment(monkeypatch):
     assert load_study(path, sensor="thigh").segment.kind == "thigh"
     with pytest.raises(StudyError, match="no sensor 'shnak'.*did you mean 'shank'"):
         load_study(path, sensor="shnak")
+    monkeypatch.setenv(SENSOR_ENV, "shnak")  # a wrong name in the environment is named as coming from it
+    with pytest.raises(StudyError, match=rf"no sensor 'shnak' \({SENSOR_ENV}=shnak\); it lists thigh, shank; "
+                                         rf"set {SENSOR_ENV} to one of them; did you mean 'shank'"):
+        load_study(path)
 
 
 def _session_file(tmp_path) -> Path:
@@ -220,3 +224,38 @@ def test_export_takes_one_sensor_of_a_session_and_says_so_when_none_is_named(tmp
     manifest = json.loads((tmp_path / "shank" / "opensim_export.json").read_text())
     assert manifest["columns"] == ["tibia_r_imu"]
     assert (tmp_path / "shank" / "sts_natural_1_orientations.sto").is_file()
+
+
+def test_joint_report_refuses_a_session_without_joints(tmp_path):
+    """Notebook 09 on sensors without [[joints]], or on a one-sensor study, says what is missing
+    (before it would concatenate no joints into a bare pandas error)."""
+    from imubio.joint_imu import compare_session
+
+    path = _session_file(tmp_path)
+    body = path.read_text()
+    path.write_text(body[:body.index("[[joints]]")])
+    with pytest.raises(StudyError, match=r"knee.toml: lists the sensors thigh, shank but no \[\[joints\]\]; "
+                                         r"add a \[\[joints\]\] table"):
+        compare_session(load_session(path), {})
+    with pytest.raises(StudyError, match=r"study.toml: is a study of one sensor; joint angles need two "
+                                         r"sensors listed as \[\[sensors\]\]"):
+        compare_session(load_session(KNEE / "study.toml"), {})
+
+
+def test_export_of_a_session_names_its_sensors_and_takes_one(tmp_path, monkeypatch, capsys):
+    """``imubio export`` on a session of several sensors: refused naming them and --sensor
+    without one; with --sensor, that sensor's study is exported."""
+    from imubio import opensim_export
+    from imubio.__main__ import main
+
+    path = _session_file(tmp_path)
+    monkeypatch.delenv(SENSOR_ENV, raising=False)
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "lists the sensors thigh, shank; say whose study to read" in err and "--sensor NAME for imubio export" in err
+    seen = []
+    monkeypatch.setattr(opensim_export, "export_opensim", lambda study, out, **kw: seen.append(study) or [])
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shank"]) == 0
+    assert seen[0].segment.kind == "shank"
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shnak"]) == 2
+    assert "no sensor 'shnak'; it lists thigh, shank; did you mean 'shank'" in capsys.readouterr().err
