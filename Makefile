@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: reproduce test test-slow lint test-browser lab book bench wheel clean-venv
+.PHONY: reproduce test test-slow test-cpus lint test-browser lab book bench wheel clean-venv
 
 $(STAMP): environment.txt pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,18 @@ test: lint
 # the wheel in a fresh venv, OpenSim's reader and IK on the export. .ci/run runs it after `make test`.
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow
+
+# Another CPU (docs/testing.md): the regeneration, results and nbval tests again under OpenBLAS's
+# Haswell kernels, then Zen's with numpy's AVX2/AVX-512 loops off; then `make reproduce` under
+# Haswell's, after which `git status` must be clean (nothing committed changes on another CPU).
+NO_SIMD    := X86_V3 X86_V4 AVX512_ICL AVX512_SPR
+CPU_TESTS  := tests/test_twin.py -k "regenerat or matches_committed" tests/test_results.py notebooks
+test-cpus: $(STAMP)
+	OPENBLAS_CORETYPE=Haswell $(BIN)/python -m pytest -q -m "slow or not slow" $(CPU_TESTS)
+	OPENBLAS_CORETYPE=Zen NPY_DISABLE_CPU_FEATURES="$(NO_SIMD)" $(BIN)/python -m pytest -q -m "slow or not slow" $(CPU_TESTS)
+	OPENBLAS_CORETYPE=Haswell $(MAKE) --no-print-directory reproduce
+	@test -z "$$(git status --porcelain)" || { git status --porcelain; \
+		echo "make reproduce under Haswell's kernels changed the checkout (docs/testing.md)"; exit 1; }
 
 # ruff over the library, tests, benchmarks and notebooks (rules in pyproject.toml); part of `make test`.
 lint: $(STAMP)

@@ -1,11 +1,51 @@
 """pytest hooks for the whole checkout (the notebooks' nbval items included).
 
+The tests leave the checkout as it was: figures go to a temporary ``IMUBIO_FIGURES`` folder
+(nbval's kernels inherit it), and the session fails if any file of ``data/``, ``figures/`` or
+``notebooks/`` changed while it ran.
+
 When ``make test`` finds a notebook's stored outputs differ and they were made on a study
 other than the default (after ``IMUBIO_STUDY=... make reproduce``), it says so in one line,
 with how to get back, instead of leaving only nbval's cell-by-cell diff.
 """
 
+import hashlib
+import os
+import shutil
+import tempfile
 from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+#: What a test may read but never write.
+GUARDED = ("data", "figures", "notebooks")
+
+
+def _snapshot() -> dict[str, str]:
+    return {p.relative_to(ROOT).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for folder in GUARDED for p in sorted((ROOT / folder).rglob("*"))
+            if p.is_file() and "__pycache__" not in p.parts and ".ipynb_checkpoints" not in p.parts}
+
+
+def pytest_configure(config):
+    if "IMUBIO_FIGURES" not in os.environ:     # the notebooks' figures, away from figures/
+        folder = tempfile.mkdtemp(prefix="imubio-test-figures-")
+        os.environ["IMUBIO_FIGURES"] = folder
+        config._imubio_figures = folder
+    config._imubio_snapshot = _snapshot()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    config = session.config
+    if getattr(config, "_imubio_figures", None):
+        shutil.rmtree(config._imubio_figures, ignore_errors=True)
+    before = getattr(config, "_imubio_snapshot", None)
+    if before is None or hasattr(config, "workerinput"):
+        return
+    after = _snapshot()
+    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    if changed:
+        config._imubio_changed = changed
+        session.exitstatus = 1
 
 # ------------------------------------------------------------------ nbval after a run elsewhere
 _DEFAULT_STUDY_LINE = None
@@ -49,6 +89,11 @@ def pytest_runtest_makereport(item, call):
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    changed = getattr(config, "_imubio_changed", None)
+    if changed:
+        terminalreporter.write_line(
+            f"imubio: the tests changed {len(changed)} file(s) of the checkout, which they must only read: "
+            + ", ".join(changed[:8]) + (" ..." if len(changed) > 8 else ""), red=True)
     hit = getattr(config, "_imubio_other_study", None)
     if hit:
         terminalreporter.write_line(

@@ -1,10 +1,11 @@
-"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE.c3d``.
+"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE.c3d | compare A B``.
 
 ``reproduce`` runs the suite's notebooks in place on ``data/`` (``make reproduce``);
 ``run STUDY.toml --out DIR`` runs them on a study into DIR and leaves the repository
 untouched; ``cohort STUDIES... --out DIR`` runs many studies and tabulates them;
 ``export STUDY.toml --out DIR --to opensim`` writes the trials for OpenSim (TRC, .sto);
-``init DIR`` writes the suite (notebooks, the twin's data) into a folder of your own.
+``init DIR`` writes the suite (notebooks, the twin's data) into a folder of your own;
+``compare A B`` says whether two results.json agree within each quantity's tolerance.
 ``imubio`` and ``python -m imubio`` are the same command.
 """
 
@@ -133,6 +134,14 @@ def _main(argv: list[str] | None = None) -> int:
     ini.add_argument("dir", help="the suite's folder (new or empty)")
     ini.add_argument("--quiet", action="store_true", help="no progress output")
 
+    cmp = sub.add_parser("compare", help="whether two results.json agree within each quantity's tolerance",
+                         description="Compare two results.json (or the folders `imubio run` wrote): print the "
+                                     "largest difference of each quantity and its tolerance (docs/testing.md); "
+                                     "exit 0 when every number agrees within it, 1 when not.")
+    cmp.add_argument("a", help="results.json, or a run folder holding one")
+    cmp.add_argument("b", help="results.json, or a run folder holding one")
+    cmp.add_argument("--quiet", action="store_true", help="print only the verdict")
+
     ins = sub.add_parser("inspect", help="summarise a C3D file before trusting it")
     ins.add_argument("file", help="path to a .c3d file")
 
@@ -142,6 +151,12 @@ def _main(argv: list[str] | None = None) -> int:
             from imubio.c3d import inspect_report
 
             print(inspect_report(args.file))
+        elif args.command == "compare":
+            from imubio.reproducibility import compare_results
+
+            same, lines = compare_results(args.a, args.b)
+            print("\n".join(lines[-1:] if args.quiet else lines))
+            return 0 if same else 1
         elif args.command == "generate":
             if args.cohort is not None and args.knee:
                 parser.error("--knee writes one session; it does not go with --cohort")

@@ -147,6 +147,20 @@ def _imu_segment_quat(result, name: str, *, offline: bool = False):
     return time, fs, rotations.quat_multiply(q_E_S, rotations.quat_conjugate(q_B_S))
 
 
+def _gyro_rate_dps(result, name: str, time: np.ndarray) -> np.ndarray:
+    """|ω| of the calibrated gyro of trial ``name`` [°/s], the largest within each interval
+    of ``time`` (the marker samples, on the optical clock), so that no brief motion between
+    two marker samples is missed at any pair of rates; NaN outside the IMU's recording."""
+    t_imu, _, omega_S, _ = result.imu_in_si(name)
+    rate = np.degrees(np.linalg.norm(omega_S, axis=1))
+    first = np.searchsorted(t_imu, time)        # the first IMU sample of each marker interval
+    inside = first < len(rate)
+    out = np.full(len(time), np.nan)
+    if inside.any():
+        out[inside] = np.maximum.reduceat(rate, first[inside])
+    return out
+
+
 def still_start(time: np.ndarray, omega_dps: np.ndarray, name: str = "trial") -> slice:
     """The leading samples where every segment is still: before the first sample where any
     of the given rates exceeds :data:`STILL_OMEGA_DPS`, less :data:`STILL_MARGIN_S`.
@@ -270,12 +284,9 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     t_p, _, q_E_Bp = _imu_segment_quat(proximal, name, offline=offline)
     t_d, _, q_E_Bd = _imu_segment_quat(distal, name, offline=offline)
     R_E_Bp, R_E_Bd = _on_quat(t_p, q_E_Bp, time), _on_quat(t_d, q_E_Bd, time)
-    # the still start from both IMU segments' rates on the marker samples
-    rates = []
-    for R in (R_E_Bp, R_E_Bd):
-        dR = np.einsum("nji,njk->nik", R[:-1], R[1:])
-        ang = np.degrees(np.arccos(np.clip((np.trace(dR, axis1=1, axis2=2) - 1) / 2, -1, 1)))
-        rates.append(np.append(ang / np.diff(time), np.nan))
+    # the still start from both gyros' |ω| on the marker samples: the gyros, not the filter's
+    # orientation, whose start-up transient reads tens of °/s while the segments are still
+    rates = [_gyro_rate_dps(res, name, time) for res in (proximal, distal)]
     still = still_start(time, np.column_stack(rates), name)
     mask = np.zeros(len(time), bool)
     mask[still] = True

@@ -2,7 +2,7 @@
 
 ``results.json`` holds what a later analysis needs, with the unit in every key name,
 and is byte-identical on a rerun: no times, no absolute paths (paths in warnings are
-made relative to the study's folder), floats written at 10 significant digits, keys in
+made relative to the study's folder), floats written at 6 significant digits, keys in
 a fixed order. Frames (docs/frames.md):
 
 * S — the sensor frame as the suite defines it: x along the accelerometer's x
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from imubio import pipeline
+from imubio import pipeline, reproducibility
 from imubio.contract import TRIAL_KEYS, ChainResult
 
 FORMAT = "imubio results"
@@ -46,8 +46,9 @@ FRAMES = {
     "G": "optical lab frame",
     "R_B_S": "maps S coordinates into B: v_B = R_B_S @ v_S",
 }
-#: Significant digits of every float in results.json and the tables.
-DIGITS = 10
+#: Significant digits of every float in results.json and the tables: where rounding on another
+#: CPU cannot reach (imubio.reproducibility, docs/testing.md).
+DIGITS = reproducibility.DIGITS
 
 
 def run_pipeline(study, progress: bool = False) -> ChainResult:
@@ -190,7 +191,7 @@ def dumps(doc: dict) -> str:
     --------
     >>> print(dumps({"a_s": np.float64(1 / 3), "b": [np.nan, -0.0]}), end="")
     {
-      "a_s": 0.3333333333,
+      "a_s": 0.333333,
       "b": [
         null,
         0.0

@@ -500,7 +500,7 @@ def reproduce(folder: str | os.PathLike | None = None, jobs: int | None = None,
     RunError
         A notebook failed (nothing was changed), another run holds the lock, or Ctrl-C.
     """
-    from imubio import figures
+    from imubio import figures, publish
     from imubio import results as results_mod
     from imubio.study import load_study
 
@@ -529,10 +529,11 @@ def reproduce(folder: str | os.PathLike | None = None, jobs: int | None = None,
                 progress=progress, desc="reproduce",
                 extra=lambda: results_mod.study_results(_chain_of(study, work, shared)))
             (work / "results.json").write_text(results_mod.dumps(summary), encoding="utf-8")
-            target_figures.mkdir(parents=True, exist_ok=True)
-            for fig in sorted((work / "figures").iterdir()):
-                os.replace(fig, target_figures / fig.name)
+            # a figure or embedded image that looks the same stays as it was (imubio.publish):
+            # another CPU's rounding must not rewrite the checkout
+            publish.move_figures(work / "figures", target_figures)
             for p in paths:
+                publish.keep_stored_images(work / p.name, p)
                 os.replace(work / p.name, p)
             os.replace(work / "results.json", nb_folder / "results.json")
         finally:

@@ -16,7 +16,7 @@ twin's study ``data/study.toml``, the real recordings ``data/real/``, the cohort
 
 The wheel carries the notebooks and the real recordings (with their licences) but not the
 twin's recordings: :func:`init` writes those with :func:`imubio.twin.generate`, which
-rebuilds them byte for byte. ``docs/package.md`` says why.
+rebuilds them (the recordings byte for byte). ``docs/package.md`` says why.
 """
 
 from __future__ import annotations

@@ -34,6 +34,19 @@ def test_cohort_table_rows_are_subjects_times_trials(studies, tmp_path):
 
 
 @pytest.mark.slow
+def test_cohort_on_one_and_two_workers_gives_the_same_results(studies, tmp_path):
+    # where a subject runs (one process or another, in whichever order) changes no number
+    from imubio import reproducibility
+
+    outs = [cohort.run_cohort([s.parent for s in studies], tmp_path / f"w{n}", workers=n,
+                              notebooks=False, progress=False) for n in (1, 2)]
+    for s in ("subject_1", "subject_2"):
+        same, lines = reproducibility.compare_results(outs[0] / s, outs[1] / s)
+        assert same, "\n".join(lines)
+    assert (outs[0] / "cohort.csv").read_bytes() == (outs[1] / "cohort.csv").read_bytes()
+
+
+@pytest.mark.slow
 def test_cohort_failed_subject_fails_whole_or_is_left_out(studies, tmp_path):
     bad = studies[1].with_name("bad.toml")
     bad.write_text(studies[1].read_text().replace('"RTC4"', '"RTC_4"'))

@@ -122,3 +122,49 @@ def test_compare_joint_refuses_mismatched_studies(thigh, shank):
         joint_imu.compare_joint_trial(thigh, shank, "sts_natural_9")
     with pytest.raises(DegenerateInputError, match="heading"):
         joint_imu.compare_joint_trial(thigh, shank, thigh.trial_names[0], heading="compass")
+
+
+class _Gyro:
+    """A chain result holding only a calibrated gyro (what :func:`joint_imu._gyro_rate_dps` reads)."""
+
+    def __init__(self, t_imu, omega_S):
+        self.t_imu, self.omega_S = t_imu, omega_S
+
+    def imu_in_si(self, name):
+        return self.t_imu, 1 / np.median(np.diff(self.t_imu)), self.omega_S, np.zeros_like(self.omega_S)
+
+
+@pytest.mark.parametrize("imu_hz, marker_hz", [(100, 50), (500, 100), (1000, 200), (2000, 250), (256, 120)])
+def test_gyro_rate_on_the_marker_samples_keeps_every_burst(imu_hz, marker_hz):
+    # |ω| on the marker samples is the gyro's largest in each marker interval: a burst of two
+    # IMU samples between two marker samples is not lost, at rates that divide or not
+    rng = np.random.default_rng(imu_hz)
+    t_imu = 0.0031 + np.arange(int(6 * imu_hz)) / imu_hz
+    omega = np.radians(rng.normal(0, 0.3, (len(t_imu), 3)))        # noise of a still gyro
+    burst = np.searchsorted(t_imu, 4.0)
+    omega[burst:burst + 2, 2] = np.radians(40.0)
+    time = np.arange(int(6 * marker_hz)) / marker_hz
+    rate = joint_imu._gyro_rate_dps(_Gyro(t_imu, omega), "rise", time)
+    assert np.isnan(rate[time > t_imu[-1]]).all()
+    k = np.flatnonzero(rate > joint_imu.STILL_OMEGA_DPS)
+    assert len(k) >= 1 and abs(time[k[0]] - 4.0) <= 1 / marker_hz + 1 / imu_hz
+    still = joint_imu.still_start(time, rate[:, None])
+    assert time[still.stop - 1] == pytest.approx(4.0 - joint_imu.STILL_MARGIN_S, abs=2 / marker_hz)
+
+
+@pytest.mark.parametrize("imu_hz, marker_hz", [(100, 50), (1000, 200), (2000, 250)])
+def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, tmp_path):
+    # a small knee twin at another lab's rates: the still start is found from the gyros (VQF's
+    # start-up reads 20-70 °/s in the first samples while the legs are still) and the knee
+    # meets its goals on the natural rise
+    from imubio.twin import TwinConfig, generate
+
+    generate(tmp_path, TwinConfig.small(shank=True, imu_rate=float(imu_hz), point_rate=float(marker_hz),
+                                        R_B_S_euler_deg=(10.0, 170.0, 0.0)), progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        thigh, shank = (pipeline.run(load_study(tmp_path / n)) for n in ("study.toml", "study_shank.toml"))
+    joint = joint_imu.compare_joint(thigh, shank, heading="markers")
+    metrics = joint["sts_natural_1"].metrics()
+    for angle, goal in KNEE_GOALS_DEG.items():
+        assert metrics[f"{angle}_rmse_deg"] <= goal, (angle, metrics)

@@ -164,9 +164,9 @@ def test_session_joint_results_equal_the_two_studies_compared_apart(knee_run):
     assert (joint["joint"], joint["proximal_sensor"], joint["distal_sensor"]) == ("knee", "thigh", "shank")
     apart = joint_imu.compare_joint(_quiet(pipeline.run, load_study(KNEE / "study.toml")),
                                     _quiet(pipeline.run, load_study(KNEE / "study_shank.toml")))
-    for name, trial in apart.items():
+    for name, trial in apart.items():          # results.json holds 6 significant digits
         for key, value in trial.metrics().items():
-            assert joint["trials"][name][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (name, key)
+            assert joint["trials"][name][key] == pytest.approx(value, rel=5e-6, abs=1e-12), (name, key)
     # the Bland–Altman of the peak flexion leaves out the trial whose thigh gyro clips
     clipped = [n for n, t in joint["trials"].items() if t["saturated_samples"] > 0]
     assert clipped and set(joint["peak_flexion_trials"]).isdisjoint(clipped)

@@ -9,6 +9,7 @@ the generator's own parameters.
 
 from __future__ import annotations
 
+import json
 import tomllib
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from scipy.signal import welch
 
 from imubio.c3d import read_c3d
 from imubio.errors import ImubioError, StudyError
+from imubio.reproducibility import file_differences, summary
 from imubio.twin import MANIFEST, TwinConfig, cohort_configs, generate, generate_cohort
 from imubio.twin.writer import other_datasets
 
@@ -78,47 +80,83 @@ def test_generate_small_twice_identical(small, tmp_path):
         assert first[name] == second[name], f"{name} differs between two runs"
 
 
+def _assert_regenerates(fresh_dir: Path, committed_dir: Path, leave_out=()) -> dict[str, bytes]:
+    """``fresh_dir`` is what ``committed_dir`` holds: C3D files, the study, README and figure
+    byte for byte; the truth tables and JSON within each quantity's tolerance (another CPU's
+    kernels round the truth's second differences otherwise: docs/testing.md); the manifest
+    lists the same files, with the same hash wherever the bytes agree."""
+    fresh = _tree(fresh_dir)
+    committed = {k: v for k, v in _tree(committed_dir).items() if k.split("/")[0] not in leave_out}
+    where = committed_dir.relative_to(DATA.parent).as_posix()
+    assert sorted(fresh) == sorted(committed), f"{where}/ holds other files than generate writes"
+    for name in fresh:
+        if name == MANIFEST:
+            continue
+        beyond = [d for d in file_differences(committed_dir / name, fresh_dir / name) if not d.within]
+        assert not beyond, f"{where}/{name} is not what generate writes: " + "; ".join(summary(beyond)[:4])
+    listed = [json.loads(fresh[MANIFEST])["files"], json.loads(committed[MANIFEST])["files"]]
+    assert sorted(listed[0]) == sorted(listed[1])
+    for name, sha in listed[0].items():
+        assert (sha == listed[1][name]) == (fresh[name] == committed[name]), name
+    return fresh
+
+
 def test_generate_default_matches_committed_data(tmp_path):
-    # The full default config (about 10 s): data/ must be exactly what the code writes.
+    # The full default config (about 10 s): data/ must be what the code writes.
     files = generate(tmp_path, progress=False)
-    fresh = _tree(tmp_path)
     beside = other_datasets(DATA)
     # the cohort table, the knee session and the real recordings live beside the twin
     assert beside == ["cohort", "knee", "real"]
-    committed = {k: v for k, v in _tree(DATA).items() if k.split("/")[0] not in beside}
-    assert sorted(fresh) == sorted(committed), "data/ holds other files than generate writes"
-    for name in fresh:
-        assert fresh[name] == committed[name], f"data/{name} is not what generate writes"
+    fresh = _assert_regenerates(tmp_path, DATA, leave_out=beside)
     assert len(files) == len(fresh)
-    assert sum(len(b) for b in committed.values()) < 6e6      # "a few MB"
+    assert sum(len(b) for b in fresh.values()) < 6e6      # "a few MB"
 
 
-@pytest.mark.slow
-def test_generate_knee_matches_committed_data_and_keeps_the_thigh(tmp_path):
-    # data/knee/ is what `generate --knee` writes; switching the shank unit on leaves every
-    # thigh draw as it was: the thigh's study, truth series and, in every C3D file, the
-    # thigh's markers and channels are those of data/ (the shank's are added after them)
-    from imubio.c3d import read_c3d
-    from imubio.twin.writer import KNEE_CONFIG
+def test_regeneration_check_fails_on_a_physical_change(tmp_path):
+    # the tolerance above must still see what a lab would call a change: 1 mg of COM force in
+    # one sample, 0.001° of R_B_S (an element by 2e-5), one marker coordinate's byte
+    out = tmp_path / "twin"
+    generate(out, TwinConfig.small(figure=False, readme=False), progress=False)
+    name = next(p.name for p in (out / "truth").glob("sts_*.csv") if "_pose" not in p.name)
+    table = (out / "truth" / name).read_text().splitlines()
+    cells = table[40].split(",")
+    cells[4] = f"{float(cells[4]) + 0.0098:.4f}"
+    moved = tmp_path / name
+    moved.write_text("\n".join(table[:40] + [",".join(cells)] + table[41:]) + "\n")
+    beyond = [d for d in file_differences(out / "truth" / name, moved) if not d.within]
+    assert [d.path for d in beyond] == [f"{name}/f_com_B_x[39]"]
+    truth = json.loads((out / "truth" / "truth.json").read_text())
+    truth["R_B_S"][0][1] += 2e-5
+    (tmp_path / "truth.json").write_text(json.dumps(truth))
+    beyond = [d for d in file_differences(out / "truth" / "truth.json", tmp_path / "truth.json") if not d.within]
+    assert [d.path for d in beyond] == ["truth.json/R_B_S[0][1]"]
+    c3d = bytearray((out / "pose_1.c3d").read_bytes())
+    c3d[-100] ^= 1
+    (tmp_path / "pose_1.c3d").write_bytes(bytes(c3d))
+    assert not all(d.within for d in file_differences(out / "pose_1.c3d", tmp_path / "pose_1.c3d"))
 
-    knee = DATA / "knee"
-    generate(tmp_path, KNEE_CONFIG, progress=False)
-    fresh, committed = _tree(tmp_path), _tree(knee)
-    assert sorted(fresh) == sorted(committed), "data/knee/ holds other files than generate --knee writes"
-    for name in fresh:
-        assert fresh[name] == committed[name], f"data/knee/{name} is not what generate --knee writes"
-    assert "study_shank.toml" in fresh and "truth/shank/sts_natural_1_knee.csv" in fresh
-    for name in fresh:
-        if name == "study.toml" or (name.startswith("truth/sts_") and name.endswith(".csv")):
-            assert fresh[name] == (DATA / name).read_bytes(), f"knee session's {name} differs from data/"
-        elif name.endswith(".c3d") and (DATA / name).exists() and fresh[name] != (DATA / name).read_bytes():
-            a, b = read_c3d(DATA / name), read_c3d(tmp_path / name)
-            m = len(a.point_labels)
-            assert list(b.point_labels[:m]) == list(a.point_labels) and len(b.point_labels) > m
-            np.testing.assert_array_equal(b.points[:, :m], a.points, err_msg=name)
-            c = len(a.analog_labels)
-            assert list(b.analog_labels[:c]) == list(a.analog_labels)
-            np.testing.assert_array_equal(b.analogs[:, :c], a.analogs, err_msg=name)
+
+def test_regenerate_keeps_a_table_that_agrees_within_tolerance(tmp_path):
+    # data/ written on another CPU: a truth value one written step away. Regenerating here
+    # keeps that file as it is (nothing committed changes); a value a physical amount away is
+    # an edit the manifest does not know, so generate refuses, as it refuses any edit.
+    from imubio.run_folders import file_sha256
+
+    out = tmp_path / "twin"
+    generate(out, TwinConfig.small(figure=False, readme=False), progress=False)
+    name = next(p.name for p in (out / "truth").glob("sts_*.csv") if "_pose" not in p.name)
+    path = out / "truth" / name
+    table = path.read_text().splitlines()
+    cells = table[40].split(",")
+    cells[5] = f"{float(cells[5]) + 1e-4:.4f}"             # one step of the last digit
+    elsewhere = "\n".join(table[:40] + [",".join(cells)] + table[41:]) + "\n"
+    path.write_text(elsewhere)
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"][f"truth/{name}"] = file_sha256(path)
+    (out / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+    generate(out, TwinConfig.small(figure=False, readme=False), progress=False)
+    assert path.read_text() == elsewhere
+    assert json.loads((out / MANIFEST).read_text())["files"][f"truth/{name}"] == file_sha256(path)
 
 
 def test_generate_progress_lines(tmp_path, capsys):

@@ -4,7 +4,8 @@ The paper's recordings are not public, so the notebooks run on files this packag
 writes: C3D files with optical markers (Optotrak-like, 100 Hz) and the inertial
 sensor's six analog outputs (ADXL203 ×2, ADXRS150 ×3, 500 Hz, in volts), a study
 file, and the ground truth in open formats. :func:`generate` writes them all;
-``python -m imubio generate --out DIR`` calls it and rewrites ``data/`` byte for byte;
+``python -m imubio generate --out DIR`` calls it and rewrites ``data/`` (recordings byte for byte, the truth
+within tolerance on another CPU: docs/testing.md);
 :func:`generate_cohort` (``--cohort N``) writes N subjects, each its own study.
 
 How a recording is made

@@ -32,6 +32,28 @@ MANIFEST = "twin_manifest.json"
 KNEE_CONFIG = TwinConfig(shank=True, figure=False, readme=False)
 
 
+#: The truth series' columns (time_s, omega_B [rad/s], f_com_B [m/s²], gyro_saturated): 1e-6 rad/s
+#: and 1e-4 m/s², 100× finer than the sensor's noise a sample, 10⁴× coarser than the rounding
+#: that another CPU's kernels leave in them (the COM force is a second finite difference: 6e-9
+#: m/s² apart between OpenBLAS's SkylakeX and Haswell kernels). docs/testing.md.
+TRUTH_FORMATS = ["%.8f"] + ["%.6f"] * 3 + ["%.4f"] * 3 + ["%d"]
+#: Significant digits of truth.json's floats, after rounding below 1e-15 to zero (a coordinate
+#: that is zero by construction comes out as 1e-19 on one CPU and 0 on another).
+TRUTH_JSON_DIGITS = 10
+
+
+def _json_truth(value):
+    """``value`` with every float at :data:`TRUTH_JSON_DIGITS` digits, so another CPU writes the same."""
+    if isinstance(value, dict):
+        return {k: _json_truth(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_truth(v) for v in value]
+    if isinstance(value, float):
+        v = float(f"{round(value, 15):.{TRUTH_JSON_DIGITS}g}")
+        return 0.0 if v == 0 else v
+    return value
+
+
 def _say(progress, msg):
     if progress:
         print(f"imubio generate: {msg}", file=sys.stderr)
@@ -69,7 +91,7 @@ def _write_recording(config, out, rec):
         path = out / "truth" / f"{rec.name}.csv"
         _write_csv(path, ["time_s", "omega_B_x", "omega_B_y", "omega_B_z", "f_com_B_x",
                           "f_com_B_y", "f_com_B_z", "gyro_saturated"],
-                   rec.truth_rows, ["%.8f"] + ["%.7e"] * 6 + ["%d"])
+                   rec.truth_rows, TRUTH_FORMATS)
         written.append(path)
         path = out / "truth" / f"{rec.name}_pose.csv"
         _write_csv(path, ["time_s", "q_G_B_w", "q_G_B_x", "q_G_B_y", "q_G_B_z",
@@ -89,7 +111,7 @@ def _write_shank_truth(out, rec):
     path = out / "truth" / "shank" / f"{rec.name}.csv"
     _write_csv(path, ["time_s", "omega_B_x", "omega_B_y", "omega_B_z", "f_com_B_x",
                       "f_com_B_y", "f_com_B_z", "gyro_saturated"],
-               sh["truth_rows"], ["%.8f"] + ["%.7e"] * 6 + ["%d"])
+               sh["truth_rows"], TRUTH_FORMATS)
     pose = out / "truth" / "shank" / f"{rec.name}_pose.csv"
     _write_csv(pose, ["time_s", "q_G_B_w", "q_G_B_x", "q_G_B_y", "q_G_B_z",
                       "p_com_G_x", "p_com_G_y", "p_com_G_z"],
@@ -424,6 +446,19 @@ def other_datasets(out) -> list[str]:
                   if p.is_dir() and not p.is_symlink() and p.name not in own)
 
 
+def _keep_agreeing(out: Path, tmp: Path, rel: list[str]) -> None:
+    """Keep, byte for byte, each table or JSON file of the twin's earlier output (unchanged since,
+    :func:`check_target`) that the new one equals within its quantities' tolerances
+    (:mod:`imubio.reproducibility`): another CPU's rounding must not rewrite ``data/``."""
+    from imubio.reproducibility import file_differences
+
+    for name in rel:
+        before, now = out / name, tmp / name
+        if now.suffix in (".csv", ".json") and before.is_file() and \
+                all(d.within for d in file_differences(before, now)):
+            shutil.copyfile(before, now)
+
+
 def write_into_place(out: Path, fill) -> list[str]:
     """Run ``fill(tmp) -> [relative paths]`` in a temporary sibling of ``out``, add the
     manifest, then swap the folder into place. On any error ``out`` is left untouched."""
@@ -439,6 +474,8 @@ def write_into_place(out: Path, fill) -> list[str]:
     old, beside = None, []
     try:
         rel = list(fill(tmp))
+        if out.exists():
+            _keep_agreeing(out, tmp, rel)
         rel.append(write_manifest(tmp, rel))
         if out.exists():
             mode = out.stat().st_mode & 0o7777
@@ -505,7 +542,7 @@ def write_study(root: Path, config: TwinConfig, say, **readme) -> list[str]:
         recs = [r for r in recs if r.name != "characterisation_shank"]
     truth = _truth(config, geo, unit, tape, recs)
     path = root / "truth" / "truth.json"
-    path.write_text(json.dumps(truth, indent=1, sort_keys=True) + "\n")
+    path.write_text(json.dumps(_json_truth(truth), indent=1, sort_keys=True) + "\n")
     done(path)
     path = root / "study.toml"
     path.write_text(_study_toml(config, geo, tape, names))
@@ -594,7 +631,7 @@ def _write_shank_study(root: Path, config: TwinConfig, shank, recs, names) -> li
                              if "peak_knee_flexion_deg" in r.meta}}
     (root / "truth" / "shank").mkdir(parents=True, exist_ok=True)
     path = root / "truth" / "shank" / "truth.json"
-    path.write_text(json.dumps(truth, indent=1, sort_keys=True) + "\n")
+    path.write_text(json.dumps(_json_truth(truth), indent=1, sort_keys=True) + "\n")
     study = root / "study_shank.toml"
     study.write_text(_shank_study_toml(config, sgeo, tape, names))
     return [path, study]
