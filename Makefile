@@ -30,10 +30,12 @@ test-slow: $(STAMP)
 # Haswell kernels, then Zen's with numpy's AVX2/AVX-512 loops off; then `make reproduce` under
 # Haswell's, after which `git status` must be clean (nothing committed changes on another CPU).
 NO_SIMD    := X86_V3 X86_V4 AVX512_ICL AVX512_SPR
-CPU_TESTS  := tests/test_twin.py -k "regenerat or matches_committed" tests/test_results.py notebooks
+REGEN      := tests/test_twin.py -m "slow or not slow" -k "regenerat or matches_committed"
 test-cpus: $(STAMP)
-	OPENBLAS_CORETYPE=Haswell $(BIN)/python -m pytest -q -m "slow or not slow" $(CPU_TESTS)
-	OPENBLAS_CORETYPE=Zen NPY_DISABLE_CPU_FEATURES="$(NO_SIMD)" $(BIN)/python -m pytest -q -m "slow or not slow" $(CPU_TESTS)
+	OPENBLAS_CORETYPE=Haswell $(BIN)/python -m pytest -q $(REGEN)
+	OPENBLAS_CORETYPE=Haswell $(BIN)/python -m pytest -q tests/test_results.py notebooks
+	OPENBLAS_CORETYPE=Zen NPY_DISABLE_CPU_FEATURES="$(NO_SIMD)" $(BIN)/python -m pytest -q $(REGEN)
+	OPENBLAS_CORETYPE=Zen NPY_DISABLE_CPU_FEATURES="$(NO_SIMD)" $(BIN)/python -m pytest -q tests/test_results.py notebooks
 	OPENBLAS_CORETYPE=Haswell $(MAKE) --no-print-directory reproduce
 	@test -z "$$(git status --porcelain)" || { git status --porcelain; \
 		echo "make reproduce under Haswell's kernels changed the checkout (docs/testing.md)"; exit 1; }

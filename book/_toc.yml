@@ -16,6 +16,7 @@ parts:
   - caption: Using the suite
     chapters:
       - file: docs/study_files
+      - file: docs/study_keys
       - file: docs/results
       - file: docs/calibration
       - file: docs/noise

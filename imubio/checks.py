@@ -208,7 +208,7 @@ def turn_axes(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_r
         return None
     f = [(accel_raw[r] - accel_spec.nominal_zero).mean(0) for r in rests]
     bias = np.mean([gyro_raw[r].mean(0) for r in rests], axis=0) if rests else 0.0
-    angle = np.radians(turn_angle_deg)
+    angle = np.radians(abs(turn_angle_deg))
     axes = "xyz"
     for i in range(len(rests) - 1):
         u0, u1 = f[i] / np.linalg.norm(f[i]), f[i + 1] / np.linalg.norm(f[i + 1])

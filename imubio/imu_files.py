@@ -70,6 +70,11 @@ class TableLayout:
         times; without it, time = row number / ``rate_hz``.
     delimiter : str, default ","
         Field separator (``";"``, ``"\\t"``, ...).
+    sections_column : str, optional
+        Column of section labels (imucal's annotated layout, ``characterisation.part_column``):
+        rows come section by section, each a run of consecutive samples, and a counter in
+        ``index_column`` may jump or restart between sections. The index then counts up by
+        one within each section, and the sections are laid end to end in the file's order.
 
     Raises
     ------
@@ -82,7 +87,7 @@ class TableLayout:
     >>> TableLayout(header_rows=2, time_column=None, rate_hz=204.8,
     ...             index_column="sensor/axis")  # doctest: +NORMALIZE_WHITESPACE
     TableLayout(header_rows=2, time_column=None, time_unit='s', rate_hz=204.8,
-                index_column='sensor/axis', delimiter=',')
+                index_column='sensor/axis', delimiter=',', sections_column=None)
     """
 
     header_rows: int = 1
@@ -91,6 +96,7 @@ class TableLayout:
     rate_hz: float | None = None
     index_column: str | None = None
     delimiter: str = ","
+    sections_column: str | None = None
 
     def __post_init__(self) -> None:
         if int(self.header_rows) != self.header_rows or self.header_rows < 1:
@@ -196,6 +202,8 @@ class _Table:
             if lay.time_unit == "s":
                 self._check_not_milliseconds(t, lay.time_column)
             return t
+        if lay.index_column is not None and lay.sections_column is not None:
+            return self._sections_end_to_end()
         if lay.index_column is not None:
             idx = self.numbers(lay.index_column, "index column")
             self._check_increasing(idx, lay.index_column, "index")
@@ -206,6 +214,21 @@ class _Table:
                                "samples — give it as time_column with its time_unit if it is a time")
             return idx / lay.rate_hz
         return np.arange(len(self.df)) / lay.rate_hz
+
+    def _sections_end_to_end(self) -> np.ndarray:
+        """Times of an annotated table whose index restarts or jumps between sections: the
+        index must count up by one within each run of a label; the runs follow one another."""
+        lay = self.layout
+        idx = self.numbers(lay.index_column, "index column")
+        label = self.df[self.index_of(lay.sections_column, "section label column")].astype(str).to_numpy()
+        same = label[1:] == label[:-1]
+        bad = np.flatnonzero(same & (np.diff(idx) != 1))
+        if bad.size:
+            k = int(bad[0])
+            raise CSVError(f"{self.path}: index column {lay.index_column!r} does not count up by one within "
+                           f"section {label[k]!r} (line {self.line(k + 1)}: {idx[k + 1]:g} after {idx[k]:g}); "
+                           "each section of an annotated session must be a run of consecutive samples")
+        return np.arange(len(idx)) / lay.rate_hz
 
     def _check_increasing(self, t: np.ndarray, name: str, what: str) -> None:
         if not np.isfinite(t).all():

@@ -357,8 +357,10 @@ def read_marker_csv(path: str | os.PathLike, layout: TableLayout, unit: str = "m
                            f"({table.names[axes[axis]]!r} and {name!r}); give each coordinate once")
         axes[axis] = k
     if not columns:
-        raise CSVError(f"{path}: no marker coordinate columns; expected names such as 'l_toe_x' "
-                       f"or two header rows (marker over x/y/z); it has {', '.join(table.names)}")
+        raise CSVError(f"{path}: no marker coordinate columns; expected names such as 'l_toe_x', "
+                       "or marker over x/y/z in two header rows: set header_rows = 2 under "
+                       "[optical.layout] in the study (with rate_hz, and index_column for a frame counter; "
+                       f"docs/other_protocols.md, 'Markers as a table'); it has {', '.join(table.names)}")
     for marker, axes in columns.items():
         lacking = [a for a in "xyz" if a not in axes]
         if lacking:

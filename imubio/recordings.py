@@ -142,8 +142,9 @@ def sensor_specs(imu: ImuSpec) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSe
     converts to SI), the spec is restated in SI (zero 0, sensitivity 1, rails converted), so the same
     characterisation and saturation checks apply. For a channel in counts the study's
     nominal scale stands in (zero 0, counts per SI unit; rails the converter's range when
-    ``imu.*_bits`` is given, else none). ``imu.accel_rails`` / ``imu.gyro_rails``
-    in the study replace the datasheet's output limits.
+    ``imu.*_bits`` is given, else none). A channel in SI units whose model the study does not
+    name has no rails (the paper's ADXRS150 clips at ±150 °/s; another unit's range is
+    unknown). ``imu.accel_rails`` / ``imu.gyro_rails`` in the study replace them all.
     """
     specs = sensor.spec_by_name(imu.accel_model), sensor.spec_by_name(imu.gyro_model)
     in_si = (imu.accel_units not in RAW_UNITS, imu.gyro_units not in RAW_UNITS)  # load_imu converted them
@@ -157,6 +158,9 @@ def sensor_specs(imu: ImuSpec) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSe
                   if units == "counts" else s
                   for s, units, per_si in zip(specs, (imu.accel_units, imu.gyro_units),
                                               (imu.accel_counts_per_si, imu.gyro_counts_per_si)))
+    # A unit in SI that names no model has no datasheet rails: none are assumed.
+    specs = tuple(replace(s, rails=(-np.inf, np.inf)) if si and not named else s
+                  for s, si, named in zip(specs, in_si, imu.models_named))
     # A lab's own unit may clip elsewhere than the datasheet says: the study can say where.
     return tuple(s if rails is None else replace(s, rails=rails)
                  for s, rails in zip(specs, (imu.accel_rails, imu.gyro_rails)))

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imubio import suite
+from imubio import study_schema, suite
 from imubio.errors import StudyError
 from imubio.imu_files import TableLayout
 
@@ -38,34 +38,10 @@ from imubio.imu_files import TableLayout
 PROJECT_ROOT = suite.current().root
 DEFAULT_STUDY = suite.current().default_study
 
-_LAYOUT_KEYS = ("header_rows", "time_column", "time_unit", "rate_hz", "index_column", "delimiter")
+_LAYOUT_KEYS = tuple(study_schema.SCHEMA["imu.layout"])
 #: Every key each table of a study file may hold (``imu.layout`` and ``optical.layout``
-#: are sub-tables describing a CSV file).
-KEYS = {
-    "": ("name", "ground_truth", "segment", "optical", "imu", "characterisation", "noise", "poses",
-         "sit_to_stand", "trials", "filters", "alignment", "sensors", "joints"),
-    "sensors": ("name", "ground_truth", "segment", "optical", "imu", "characterisation", "noise",
-                "alignment"),
-    "joints": ("name", "joint", "proximal", "distal"),
-    "segment": ("name", "kind", "side", "cluster", "proximal", "lateral_distal", "medial_distal",
-                "landmarks", "com_fraction", "opensim_body"),
-    "optical": ("source", "quat_columns", "position_columns", "position_unit", "scalar_last",
-                "layout", "rate_attribute"),
-    "imu": ("source", "units", "accel_units", "gyro_units", "accel_channels", "gyro_channels",
-            "accel_model", "gyro_model", "lever_arm_B", "csv_time_column", "layout",
-            "rate_attribute", "accel_rails", "gyro_rails", "sensor_id",
-            "accel_counts_per_g", "gyro_counts_per_dps", "accel_range_g", "gyro_range_dps",
-            "accel_bits", "gyro_bits"),
-    "imu.layout": _LAYOUT_KEYS,
-    "optical.layout": _LAYOUT_KEYS,
-    "characterisation": ("files", "turn_angle_deg", "calibration", "sections", "part_column"),
-    "noise": ("files",),
-    "poses": ("files", "lab_up", "lab_vertical"),
-    "sit_to_stand": ("files",),
-    "trials": ("files",),
-    "filters": ("marker_cutoff_hz", "max_gap_s", "max_delay_s"),
-    "alignment": ("method",),
-}
+#: are sub-tables describing a CSV file), with what each means: :mod:`imubio.study_schema`.
+KEYS = study_schema.KEYS
 #: The tables each sensor of a study listing several holds (``[[sensors]]``); the rest (the
 #: poses, the trials, the filters) is shared by every sensor.
 SENSOR_TABLES = KEYS["sensors"][1:]
@@ -91,7 +67,7 @@ ACCEL_UNITS = {"V": None, "counts": None, "m/s^2": 1.0, "g": 9.80665}
 GYRO_UNITS = {"V": None, "counts": None, "rad/s": 1.0, "deg/s": np.pi / 180.0}
 #: Raw units: what the characterisation (or a calibration file) turns into SI.
 RAW_UNITS = ("V", "counts")
-_RECORDING_KEYS = ("c3d", "trc", "markers_csv", "csv", "hdf5", "pose", "name")
+_RECORDING_KEYS = tuple(study_schema.RECORDING)
 #: The keys of a recording that hold its markers (any one of them; see :mod:`imubio.marker_files`).
 MARKER_FILE_KEYS = ("c3d", "trc", "markers_csv")
 #: The OpenSim body a segment kind's sensor is exported on (``segment.opensim_body``), per side.
@@ -204,6 +180,9 @@ class ImuSpec:
     accel_counts_per_si: float | None = None
     gyro_counts_per_si: float | None = None
     sensor_id: str | None = None
+    #: whether the study named ``accel_model`` / ``gyro_model`` (else the paper's stand in, and
+    #: for channels in SI units no rails are assumed: :func:`imubio.recordings.sensor_specs`)
+    models_named: tuple[bool, bool] = (True, True)
 
     @property
     def units(self) -> str:
@@ -503,7 +482,7 @@ def _parse_study(reader: _Reader, sensor: str | None) -> Study:
         path=where, name=str(doc.get("name", where.stem)), segment=segment, imu=imu,
         characterisation=characterisation, poses=poses, sit_to_stand=trials, optical=optical,
         alignment=alignment,
-        turn_angle_deg=reader.positive(char_t, "characterisation.turn_angle_deg", 360.0),
+        turn_angle_deg=_turn_angle(reader, char_t),
         lab_vertical=lab_vertical, lab_up=lab_up / np.linalg.norm(lab_up),
         marker_cutoff_hz=None if cutoff is None else float(cutoff),
         max_gap_s=reader.positive(filters, "filters.max_gap_s", 0.1, allow_zero=True),
@@ -651,6 +630,7 @@ def _imu(reader: _Reader, table: dict) -> ImuSpec:
         gyro_channels=reader.names(table, "imu.gyro_channels", count, what),
         accel_model=reader.get(table, "imu.accel_model", str, "ADXL203"),
         gyro_model=reader.get(table, "imu.gyro_model", str, "ADXRS150"),
+        models_named=("accel_model" in table, "gyro_model" in table),
         accel_units=accel_units, gyro_units=gyro_units,
         lever_arm_B=reader.numbers(table, "imu.lever_arm_B", 3,
                                    "three numbers in metres (sensor → segment COM, in B)"),
@@ -693,6 +673,18 @@ def _counts_scale(reader: _Reader, table: dict, what: str, units: str, per: str,
                          f"or imu.{keys[1]} with imu.{keys[2]} is needed to recognise the poses and "
                          "turns; the characterisation then measures the true scale")
     return per_unit / si_per, rails
+
+
+def _turn_angle(reader, table: dict) -> float:
+    """``characterisation.turn_angle_deg``: the angle of each turn, positive (each turn's sense read
+    from the gyro) or negative (every turn clockwise about its sensor axis: imucal's ``expected_angle``)."""
+    value = table.get("turn_angle_deg", 360.0)
+    if not _is_number(value) or not np.isfinite(value) or not 90.0 <= abs(value) <= 3600.0:
+        raise StudyError(f"{reader.where}: characterisation.turn_angle_deg is {value!r}; expected the signed "
+                         "angle of each turn in degrees, 90 to 3600 either way (360 for a full turn, its "
+                         "sense read from the gyro; −360 for a full clockwise turn seen from the sensor "
+                         "axis's tip, as imucal's expected_angle)")
+    return float(value)
 
 
 def _calibration_keys(reader: _Reader, table: dict, sensor_only: bool

@@ -7,8 +7,12 @@ both, so neither imports the other for it.
 
 from __future__ import annotations
 
+import dataclasses
 import os
+import warnings
 from pathlib import Path
+
+import numpy as np
 
 from imubio import calibration_files, characterisation, checks
 from imubio.errors import CalibrationFileError, DegenerateInputError, StudyError
@@ -24,7 +28,11 @@ __all__ = ["characterisation_recording", "characterise_sensor", "session_section
 def characterisation_recording(study: Study) -> ImuSignals:
     """The static characterisation set as one recording (several files joined end to end)."""
     checks.recording_lists(study)
-    return join([load_imu(study.imu, rec) for rec in study.characterisation], "characterisation files")
+    imu = study.imu
+    if study.part_column is not None and imu.layout is not None:
+        # imucal's annotated layout: rows section by section, the counter restarting in each
+        imu = dataclasses.replace(imu, layout=dataclasses.replace(imu.layout, sections_column=study.part_column))
+    return join([load_imu(imu, rec) for rec in study.characterisation], "characterisation files")
 
 
 def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt_robust"
@@ -54,6 +62,12 @@ def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt
     imu = characterisation_recording(study)
     checks.imu_units(study.imu, imu.accel_raw, imu.gyro_raw, "the characterisation set", g=g)
     accel_spec, gyro_spec = sensor_specs(study.imu)
+    unknown = [k for k, s in (("accel", accel_spec), ("gyro", gyro_spec)) if np.isinf(s.rails).all()]
+    if unknown:
+        warnings.warn(f"{study.path.name}: no rails known for the {' and the '.join(unknown)} (no sensor model "
+                      "named, no imu.*_rails given): the characterisation's saturation check is off; give "
+                      f"imu.{unknown[0]}_rails = [low, high] in the study's units where the unit clips",
+                      UserWarning, stacklevel=2)
     kw = dict(turn_angle_deg=study.turn_angle_deg, g=g, accel_method=accel_method,
               accel_spec=accel_spec, gyro_spec=gyro_spec)
     sections = session_sections(study, len(imu.time))

@@ -25,13 +25,13 @@ import pytest
 from imubio import calibration_files, pipeline, unit
 from imubio.characterisation import characterise_sections
 from imubio.characterisation.static_set import SECTION_POSES, SECTION_TURNS
-from imubio.errors import CalibrationFileError, StudyError
+from imubio.errors import CalibrationFileError, CSVError, DegenerateGeometryWarning, DegenerateInputError, StudyError
 from imubio.imu_files import read_section_list, sections_from_labels
 from imubio.recordings import load_imu, sensor_specs
 from imubio.study import load_study
 
 imucal = pytest.importorskip("imucal")
-from imucal import FerrarisCalibration, ferraris_regions_from_section_list  # noqa: E402
+from imucal import FerrarisCalibration, ferraris_regions_from_df, ferraris_regions_from_section_list  # noqa: E402
 from imucal.management import load_calibration_info  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -160,6 +160,85 @@ def test_gyro_scales_agree_with_imucal(session):
     assert np.all(tol / s_theirs < 5e-4)
 
 
+# ------------------------------------------------ imucal's annotated session, as imucal lays it out
+ANNOTATED_FS = 204.8     # imucal's own tests run this session at 204.8 Hz
+
+
+@pytest.fixture(scope="module")
+def annotated(tmp_path_factory):
+    """imucal's annotated session (raw counts, rows by section, the counter restarting): imucal's
+    Ferraris calibration with its default expected_angle −360, and imubio's with turn_angle_deg = −360."""
+    study = load_study(SESSION / "study_annotated.toml")
+    data = pd.read_csv(study.characterisation[0].csv, index_col=[0, 1])
+    theirs = FerrarisCalibration(grav=G).compute(ferraris_regions_from_df(data), ANNOTATED_FS,
+                                                 from_acc_unit="a.u.", from_gyr_unit="a.u.")
+    with pytest.warns(DegenerateGeometryWarning, match="inverts the gyro's sign on every axis"):
+        ours = pipeline.characterise_sensor(study)
+    path = calibration_files.write_imucal(ours, tmp_path_factory.mktemp("annotated") / "cal.json",
+                                          accel_units="counts", gyro_units="counts")
+    return data, theirs, ours, load_calibration_info(path)
+
+
+def test_annotated_session_is_read_as_imucal_lays_it_out(annotated):
+    data, theirs, ours, written = annotated
+    # every section found where imucal's part column puts it, each its rows in file order
+    labels = data.index.get_level_values(0).to_numpy()
+    assert sections_from_labels(labels) == dict(zip(SECTION_POSES, ours.rests)) | dict(zip(SECTION_TURNS, ours.turns))
+
+
+def test_annotated_session_calibration_file_equals_imucals(annotated):
+    data, theirs, ours, written = annotated
+    # the same estimator on the same samples: the accelerometer to rounding; imucal's R_a is in
+    # the housing frame, imubio's in S (docs/calibration.md), so their products agree
+    np.testing.assert_allclose(written.b_a, theirs.b_a, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.diag(written.K_a), np.diag(theirs.K_a), rtol=1e-12)
+    np.testing.assert_allclose(ours.accel.K @ ours.accel.R_S_H, theirs.K_a @ theirs.R_a, atol=1e-9)
+    # the gyro's sign as imucal gives it: K_g positive, R_g carrying the sign (both ≈ −I here)
+    assert (np.diag(written.K_g) > 0).all() and (np.diag(theirs.K_g) > 0).all()
+    np.testing.assert_array_equal(np.sign(np.diag(written.R_g)), np.sign(np.diag(theirs.R_g)))
+    assert (np.diag(theirs.R_g) < -0.99).all()
+    # scales: imucal takes each turn about the housing axis, imubio about the axis fitted from
+    # the gravity circle (imucal's matrix is K Aᵀ, A imubio's axes); and each integrates the
+    # turn less its own bias and g-sensitivity: those differences over the turn's length
+    K = ours.gyro.K * np.pi / 180                                  # counts per °/s
+    axis_term = np.abs(np.linalg.norm(K @ ours.gyro.turn_axes_S.T, axis=1) - np.linalg.norm(K, axis=1))
+    acc = data[["acc_x", "acc_y", "acc_z"]].to_numpy()
+    f = ours.accel.apply(acc)
+    d_bias = np.abs(np.asarray(written.b_g) - theirs.b_g)
+    d_G = np.abs(np.asarray(written.K_ga) - theirs.K_ga)
+    offset_term = sum((d_bias * (t.stop - t.start) + d_G @ np.abs(f[t]).sum(0)) / ANNOTATED_FS / 360.0
+                      for t in ours.turns)
+    err = np.abs(np.diag(written.K_g) - np.diag(theirs.K_g))
+    assert np.all(err <= axis_term + offset_term), (err, axis_term, offset_term)
+    assert np.all(err / np.diag(theirs.K_g) < 1e-3)
+    # and the gyro bias: within what the two fits' g-sensitivity terms leave, 0.001 °/s here
+    assert np.all(d_bias / np.diag(theirs.K_g) < 1e-3)
+
+
+def test_annotated_session_refuses_a_gap_inside_a_section(tmp_path):
+    # a counter that skips inside a section: the section is not one run of samples
+    shutil.copy(SESSION / "study_annotated.toml", tmp_path / "study.toml")
+    lines = (SESSION / "annotated_session.csv").read_text().splitlines()
+    (tmp_path / "annotated_session.csv").write_text("\n".join(lines[:500] + lines[501:]) + "\n")
+    with pytest.raises(CSVError, match="does not count up by one within section 'x_a'"):
+        pipeline.characterise_sensor(load_study(tmp_path / "study.toml"))
+
+
+def test_turns_one_way_and_the_other_are_refused(tmp_path):
+    # the Ferraris session with its z turn mirrored (the gyro reads it the other way): no one
+    # sign of the gyro fits all three turns
+    study = load_study(SESSION / "study.toml")
+    data = pd.read_csv(study.characterisation[0].csv)
+    sections = read_section_list(SESSION / "example_ferraris_session_list.json")
+    z, still = sections["z_rot"], sections["z_p"]
+    for c in GYR:                       # mirrored about the gyro's zero, from a rest
+        data.loc[z.start:z.stop - 1, c] = 2 * data[c].iloc[still].mean() - data[c].iloc[z]
+    data.to_csv(tmp_path / "example_ferraris_session.csv", index=False)
+    shutil.copy(SESSION / "study.toml", tmp_path / "study.toml")
+    with pytest.raises(DegenerateInputError, match="ran the other way from the rest"):
+        pipeline.characterise_sensor(load_study(tmp_path / "study.toml"))
+
+
 def test_operator_sections_give_imucals_accelerometer_exactly(session):
     # Same estimator, same samples: the offsets and sensitivities are imucal's to rounding.
     study, data, sections, theirs, ours = session
@@ -239,7 +318,7 @@ def test_characterisation_only_run_writes_both_files(session, tmp_path):
     assert not [o for o in outputs if o.output_type == "error" or o.get("name") == "stderr"]
     assert (out / "figures" / "fig_char_recording.png").exists()
     np.testing.assert_allclose(json.loads((out / "results.json").read_text())["sensor"]["accel_zero_mps2"],
-                               session[4].accel.zero_V, rtol=1e-9)
+                               session[4].accel.zero_V, rtol=5e-6)  # results.json: 6 digits
     ours = calibration_files.read_calibration(out / "calibration.json", accel_units="m/s^2",
                                               gyro_units="deg/s", sensor_id="imucal example NilsPod")
     theirs = load_calibration_info(out / "calibration_imucal.json")
@@ -453,3 +532,23 @@ def test_section_list_outside_the_recording(session, tmp_path):
         warnings.simplefilter("ignore")
         with pytest.raises(StudyError, match="end after the session's 10376 samples"):
             pipeline.characterise_sensor(late)
+
+
+def test_a_unit_that_names_no_model_has_no_rails(tmp_path):
+    # imucal's Ferraris session without its rails: no model named, so the paper's ±150 °/s
+    # is not assumed; every turn is kept, the check says once that it is off, and the
+    # calibration is the one with the unit's own rails (no sample comes near them)
+    text = (SESSION / "study.toml").read_text()
+    cut = "\n".join(ln for ln in text.splitlines() if not ln.startswith(("accel_rails", "gyro_rails"))) + "\n"
+    for name in ("example_ferraris_session.csv",):
+        shutil.copy(SESSION / name, tmp_path / name)
+    (tmp_path / "study.toml").write_text(cut)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        bare = pipeline.characterise_sensor(load_study(tmp_path / "study.toml"))
+    off = [w for w in caught if "saturation check is off" in str(w.message)]
+    assert len(off) == 1 and "accel and the gyro" in str(off[0].message)
+    railed = pipeline.characterise_sensor(load_study(SESSION / "study.toml"))
+    assert len(bare.turns) == 3
+    np.testing.assert_array_equal(bare.gyro.K, railed.gyro.K)
+    np.testing.assert_array_equal(bare.accel.K, railed.accel.K)

@@ -22,10 +22,13 @@ PLATFORMS = {
     "macos": ["macosx_14_0_arm64"],
     "windows": ["win_amd64"],
 }
-PYTHONS = ("3.11", "3.12", "3.13")
-#: Pins known to have no wheel somewhere, and what README says of it (checked here both ways:
-#: a pin listed that gains its wheel fails too, so README is corrected).
-KNOWN_MISSING: dict[tuple[str, str], set[str]] = {}
+#: 3.11.5: soupsieve 4.1.5 (BeautifulSoup's, for nbconvert) needs at least that
+PYTHONS = ("3.11.5", "3.12", "3.13")
+#: Pins with no wheel somewhere, as README's "Python versions" says (checked both ways: a pin
+#: that gains its wheel fails here too, so that README is corrected). OpenSim's pip package has
+#: no macOS wheel; it serves only the optional OpenSim checks (`make test-slow`).
+KNOWN_MISSING: dict[tuple[str, str], set[str]] = {
+    (python, "macos"): {"opensim==4.6"} for python in PYTHONS}
 
 
 def pins() -> list[str]:

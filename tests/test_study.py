@@ -180,3 +180,16 @@ def test_characterisation_only_study_needs_no_segment_or_trials(tmp_path):
     (tmp_path / "poses.toml").write_text(imu + poses)
     with pytest.raises(StudyError, match="segment"):  # poses need the segment (and trials)
         load_study(tmp_path / "poses.toml")
+
+
+def test_the_key_reference_is_the_schemas():
+    # docs/study_keys.md is written from the schema the reader checks keys against, so the
+    # documented keys are the accepted ones: `python -m imubio.study_schema > docs/study_keys.md`
+    from imubio import study, study_schema
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "study_keys.md").read_text(encoding="utf-8")
+    assert page == study_schema.reference(), \
+        "docs/study_keys.md is stale: python -m imubio.study_schema > docs/study_keys.md"
+    assert study.KEYS is study_schema.KEYS
+    for table, keys in study_schema.SCHEMA.items():
+        assert all(text.strip() for text in keys.values()), table

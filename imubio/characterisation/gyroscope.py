@@ -188,6 +188,29 @@ def _circle_axis(corr_V, f_S, fs, angle_rad, up, i):
     return c
 
 
+def _check_turn_sense(along: np.ndarray, angle_rad: float) -> None:
+    """Whether the gyro, read with its own sign, turned the way a negative ``angle_rad`` says
+    (``along``: each turn's integral along its axis). All the other way: the calibration inverts
+    the gyro's sign, which a warning says; some one way, some the other: no one sign fits."""
+    other = np.sign(along) != np.sign(angle_rad)
+    deg = np.degrees(angle_rad)
+    if other.all():
+        warnings.warn(
+            f"the gyro reads every turn as {-deg:+g}° about its axis where the study says {deg:+g}° "
+            "(characterisation.turn_angle_deg): the calibration inverts the gyro's sign on every axis "
+            "(imucal's R_g ≈ −I). That is right if the turns were made as the study says (imucal's "
+            f"expected_angle convention); if they ran the other way, give turn_angle_deg = {-deg:g} "
+            "(the size only: each turn's sense then read from the gyro)",
+            DegenerateGeometryWarning, stacklevel=3)
+    elif other.any():
+        which = ", ".join(str(i + 1) for i in np.flatnonzero(other))
+        raise DegenerateInputError(
+            f"turn(s) {which} of {len(along)} ran the other way from the rest (the gyro's sense "
+            f"of each: {' '.join('+' if a > 0 else '−' for a in along)}), where turn_angle_deg = {deg:g} "
+            "says every turn goes clockwise: no one gyro sign fits. Turn the same way each time, or "
+            f"give turn_angle_deg = {-deg:g} (each turn's sense then read from the gyro)")
+
+
 def gyro_from_turns(
     gyro_V: np.ndarray,
     fs: float,
@@ -205,8 +228,12 @@ def gyro_from_turns(
 
     Over turn i the bias- (and g-sensitivity-) corrected output integrates to
     ``∫ (v − bias − G f) dt = K θ s_i u_i``, with θ = ``angle_rad``, u_i the
-    turn axis in S and s_i = ±1 the sense of the turn (taken from the data:
-    the sign of the integral along u_i). With three turns about independent
+    turn axis in S and s_i = ±1 the sense of the turn. For θ > 0, s_i is taken from the data
+    (the sign of the integral along u_i), so the gyro keeps its own sign and turns may go
+    either way. For θ < 0 (imucal's ``expected_angle = -360``), every turn is θ about the
+    sensor axis it is nearest, taken positive (imucal's x_rot is about +x): a gyro that reads
+    every turn the other way is calibrated with its sign inverted (a warning says so), and
+    turns read some one way and some the other are refused. With three turns about independent
     axes (each sensor axis up in turn) K is solved exactly; with more, in
     least squares. The turn must end at its starting attitude.
 
@@ -235,7 +262,9 @@ def gyro_from_turns(
     bias : GyroBias
         From :func:`gyro_bias`.
     angle_rad : float, optional
-        Angle of each turn [rad] (2π for a full turn).
+        Angle of each turn [rad]: 2π for a full turn either way (its sense read from the
+        gyro), −2π for a full clockwise turn seen from the sensor axis's tip (imucal's
+        ``expected_angle``: the sense as given).
     accel_f_S : array_like, shape (N, 3), optional
         Calibrated specific force of the whole recording [m/s²] for the
         g-sensitivity correction; default ``g · up_S[i]`` during turn i.
@@ -301,9 +330,13 @@ def gyro_from_turns(
         integrals[i] = corr.sum(axis=0) / fs
         if accel_f_S is not None and refine_axis and abs(angle_rad) >= 1.5 * np.pi:
             u[i] = _circle_axis(corr, fa[s], fs, angle_rad, u[i], i)
-    sense = np.where(np.einsum("ij,ij->i", integrals, u) >= 0, 1.0, -1.0)
-    axes = sense[:, None] * u
-    A = angle_rad * axes
+    if angle_rad > 0:   # each turn's sense from the gyro, which keeps its own sign
+        axes = np.where(np.einsum("ij,ij->i", integrals, u) >= 0, 1.0, -1.0)[:, None] * u
+        A = angle_rad * axes
+    else:               # imucal's convention: every turn clockwise about its sensor axis, taken positive
+        axes = u * np.sign(u[np.arange(len(u)), np.argmax(np.abs(u), axis=1)])[:, None]
+        _check_turn_sense(np.einsum("ij,ij->i", integrals, axes), angle_rad)
+        A = angle_rad * axes
     sv = np.linalg.svd(A, compute_uv=False)
     if sv[-1] < 0.1 * sv[0]:
         raise DegenerateInputError(

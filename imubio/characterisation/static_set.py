@@ -200,7 +200,7 @@ def characterise(
         gb = gyro_bias(gyr_mean, f_rest, fit_g_sensitivity=False)
     f_all = accel.apply(acc)
     sat = saturation_mask(gyr, gyro_spec.rails)
-    angle = np.radians(turn_angle_deg)
+    angle = np.radians(abs(turn_angle_deg))    # the sense is the caller's (gyro_from_turns)
     ext = int(round(0.5 * fs))
     turns, ups = [], []
     for i in range(len(rests) - 1):
@@ -237,9 +237,8 @@ def characterise(
             "in turn, slow enough to stay within the gyro range"
         )
     ups = np.array(ups)
-    gyro = gyro_from_turns(
-        gyr, fs, turns, ups, gb, angle, f_all, g=g, accel=accel, refine_axis=refine_turn_axis
-    )
+    gyro = gyro_from_turns(gyr, fs, turns, ups, gb, np.radians(turn_angle_deg), f_all, g=g,
+                           accel=accel, refine_axis=refine_turn_axis)
     return SensorCalibration(accel, gyro, gb, rests, labels, turns, ups)
 
 
