@@ -24,15 +24,18 @@ zero, as every file here is already in O). ``opensim_export.json`` lists what wa
 ``segment.opensim_body`` (default ``femur_r`` / ``femur_l`` for a thigh): more sensors add
 columns. See ``docs/opensim.md``.
 
-The export never writes over its input: DIR must be new, empty or an earlier export
-(only the files that export listed are replaced), and no file it writes may be one of
-the study's own files.
+The export is written as a run is (:mod:`imubio.run_folders`): into a work folder beside DIR,
+swapped into place when complete (Ctrl-C leaves an earlier export whole), with
+``imubio_manifest.json`` holding each file's SHA-256. DIR must be new, empty, or an earlier
+export unchanged since: a file edited or added there is named and the export refused, and two
+exports into one folder at once are refused by a lock. No file of the study may be in DIR.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +45,7 @@ from imubio import rotations
 from imubio.errors import StudyError
 from imubio.marker_files import write_trc
 from imubio.opensim_files import format_rotation, opensim_from_lab, write_orientations_sto
+from imubio.run_folders import RUN_MANIFEST, check_target, swap_into_place, target_lock, work_folder
 from imubio.study import Study, load_study
 
 __all__ = ["SegmentOrientations", "segment_orientations", "export_opensim", "MANIFEST"]
@@ -132,30 +136,12 @@ def _inputs(study: Study) -> set[Path]:
     return files
 
 
-def _prepare(out: Path, inputs: set[Path]) -> list[str]:
-    """Check DIR may be written; return the files an earlier export there listed."""
-    if out.exists() and not out.is_dir():
-        raise StudyError(f"--out {out}: exists and is not a folder; name a new or empty folder")
-    earlier: list[str] = []
-    if out.is_dir() and any(out.iterdir()):
-        manifest = out / MANIFEST
-        if not manifest.is_file():
-            raise StudyError(f"--out {out}: the folder holds files and is not an earlier OpenSim export "
-                             f"(no {MANIFEST}); name a new or empty folder, so nothing of yours is "
-                             "overwritten")
-        try:
-            earlier = list(json.loads(manifest.read_text())["files"])
-        except (ValueError, KeyError, TypeError):
-            raise StudyError(f"{manifest}: not an export manifest imubio wrote; name a new folder") from None
-        others = sorted(p.name for p in out.iterdir() if p.name not in set(earlier) | {MANIFEST})
-        if others:
-            raise StudyError(f"--out {out}: an earlier export, but it also holds {others[:5]}, which "
-                             "the export did not write; move them or name a new folder")
-    hit = sorted(str(p) for p in inputs if p.parent == out.resolve())
+def _refuse_inputs(out: Path, inputs: set[Path]) -> None:
+    """The study's own files may not be in DIR: the export must never replace them."""
+    hit = sorted(str(p) for p in inputs if out.resolve() in p.parents)
     if hit:
         raise StudyError(f"--out {out}: the study's own files are there ({hit[0]}, ...); export into "
                          "a folder of its own")
-    return earlier
 
 
 def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *, result=None,
@@ -176,23 +162,23 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
     Returns
     -------
     list of Path
-        The files written, the manifest last.
+        The files written, the manifests last (``opensim_export.json``, ``imubio_manifest.json``).
 
     Raises
     ------
+    RunError
+        DIR holds files that are not an earlier export's, or one it wrote was changed since
+        (named), or another export is writing DIR.
     StudyError
-        DIR holds files that are not an earlier export's, or the study's own files; the
-        segment has no OpenSim body (``segment.opensim_body``).
+        The study's own files are in DIR; the segment has no OpenSim body (``segment.opensim_body``).
     """
-    import sys
-
     from imubio import pipeline
-    from imubio.recordings import load_markers
 
     study = study if isinstance(study, Study) else load_study(study)
     column = _column(study)
     out = Path(out_dir)
-    earlier = _prepare(out, _inputs(study))
+    _refuse_inputs(out, _inputs(study))
+    check_target(out, "export")          # refused before the chain runs, and again at the swap
     if result is None:
         result = pipeline.run(study)
     # The lab's measured vertical when the static poses give one, else the study's lab_up.
@@ -201,29 +187,34 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
     rot = format_rotation(R_O_G)
     frame_note = (f"ground O of OpenSim (y up) from the lab frame G: p_O = R_O_G p_G, R_O_G = {rot} "
                   f"(up_G = {np.round(np.asarray(up_G, float), 9).tolist()})")
-    planned = []
-    for rec in study.sit_to_stand:
-        planned += [f"{rec.name}.trc", f"{rec.name}_orientations.sto", f"{rec.name}_markers_orientations.sto"]
-    planned.append("neutral_orientations.sto")
-    inputs = _inputs(study)
-    for name in planned:
-        if (out / name).resolve() in inputs:
-            raise StudyError(f"{out / name}: is one of the study's own files; export elsewhere")
-    out.mkdir(parents=True, exist_ok=True)
-    for name in planned + [MANIFEST]:
-        if name in earlier or name == MANIFEST:
-            (out / name).unlink(missing_ok=True)
+    with target_lock(out, "wait for the other export to finish"):
+        work = work_folder(out)
+        try:
+            names = _write_export(study, result, work, column, R_O_G, up_G, frame_note, progress)
+            swap_into_place(work, out, "export")   # an earlier export stays whole until this rename
+        finally:
+            shutil.rmtree(work, ignore_errors=True)
+    return [out / name for name in names + [RUN_MANIFEST]]
+
+
+def _write_export(study: Study, result, out: Path, column: str, R_O_G, up_G, frame_note: str,
+                  progress: bool) -> list[str]:
+    """Every file of the export into ``out`` (the work folder); returns their names."""
+    import sys
+
+    from imubio.recordings import load_markers
+
     written: list[Path] = []
 
     def say(path: Path) -> None:
         written.append(path)
         if progress:
-            print(f"imubio export: wrote {path}", file=sys.stderr)
+            print(f"imubio export: wrote {path.name}", file=sys.stderr)
 
     common = {"imubio_frame": "orientation of each body's segment frame B (ISB: x anterior, y proximal, "
                               "z right = the OpenSim body's axes) in " + frame_note,
               "imubio_units": "time s; quaternions unit, scalar first w,x,y,z (Hamilton)",
-              "imubio_study": str(study.path)}
+              "imubio_study": Path(study.path).name}
     for rec in study.sit_to_stand:
         trial = load_markers(rec)
         say(write_trc(out / f"{rec.name}.trc", trial, R_O_G=R_O_G, units="mm",
@@ -244,10 +235,9 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
         out / "neutral_orientations.sto", [0.0], {column: np.array([[1.0, 0.0, 0.0, 0.0]])}, rate_hz=1.0,
         header={"imubio_source": "every sensor at identity: the segment frames B are the bodies' frames "
                                  "in the model's default pose (for IMUPlacer, sensor_to_opensim_rotations 0)"}))
-    manifest = {"written_by": "imubio export --to opensim", "study": str(study.path),
+    manifest = {"written_by": "imubio export --to opensim", "study": Path(study.path).name,
                 "files": [p.name for p in written], "R_O_G": R_O_G.tolist(),
                 "up_G": np.asarray(up_G, float).tolist(), "columns": [column],
                 "trc_units": "mm", "ground": "OpenSim y up"}
     (out / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-    written.append(out / MANIFEST)
-    return written
+    return [p.name for p in written] + [MANIFEST]
