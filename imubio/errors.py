@@ -5,6 +5,9 @@ caller can catch one class for anything the suite rejects. Messages say what
 was given, what was expected and what to do.
 """
 
+import contextlib
+import warnings
+
 
 class ImubioError(ValueError):
     """Base class of every error imubio raises on bad input."""
@@ -70,3 +73,41 @@ class DataQualityWarning(ImubioWarning):
 class CalibrationFileError(StudyError):
     """A calibration file (imubio's or imucal's JSON) cannot be used: missing keys, another format
     version, another kind of sensor or other units than the study's; the message names the file."""
+
+
+@contextlib.contextmanager
+def warnings_kept_on_failure():
+    """Record the warnings a chain raises (the ``with`` target, a list) and pass them on at the
+    end; if the chain fails with an :class:`ImubioError`, the warnings recorded before travel in
+    its message, since they often say why (a pose whose residual is 19°, a gyro that does not
+    follow the markers) where the error only says that nothing was left.
+
+    >>> import warnings
+    >>> try:
+    ...     with warnings_kept_on_failure():
+    ...         warnings.warn("pose_2 leaves a residual of 18.8°")
+    ...         raise StudyError("no trial has IMU and marker data overlapping in time")
+    ... except StudyError as err:
+    ...     print(err)  # doctest: +ELLIPSIS
+    no trial has IMU and marker data overlapping in time (before this, the chain warned: pose_2 ...)
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        failure = None
+        try:
+            yield caught
+        except ImubioError as err:
+            failure = err
+    for w in caught:  # pass them on to the caller (a notebook shows them)
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if failure is None:
+        return
+    if not caught:
+        raise failure
+    said = "; ".join(dict.fromkeys(str(w.message) for w in caught))
+    try:
+        kept = type(failure)(f"{failure} (before this, the chain warned: {said})")
+    except TypeError:           # an error class with other arguments: the note goes beside it
+        failure.add_note(f"before this, the chain warned: {said}")
+        raise failure from None
+    raise kept.with_traceback(failure.__traceback__) from None

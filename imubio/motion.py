@@ -35,7 +35,7 @@ import pandas as pd
 
 from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
 from imubio.contract import ChainResult, peak_norm
-from imubio.errors import DegenerateInputError, StudyError
+from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.imu_files import read_pose_hdf5, read_pose_table, uniform_rate
 from imubio.study import LANDMARKS, RAW_UNITS, Recording, Study
 from imubio.unit import characterise_sensor
@@ -574,8 +574,7 @@ def run(study: Study) -> MotionStudyResult:
         notes.append("static poses: none — R_B_S and the lag come from the motion "
                      "(alignment.align_from_motion); the lab's vertical is not needed")
     out = {k: {} for k in ("imu", "segments", "alignments", "cutoff_hz", "comparisons")}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with warnings_kept_on_failure() as caught:
         for rec in study.sit_to_stand:
             imu = imu_rates(study, rec)
             seg = segment_orientation(study, rec)
@@ -600,7 +599,5 @@ def run(study: Study) -> MotionStudyResult:
                          f"common low-pass: {whence}"):
                 if note not in notes:
                     notes.append(note)
-    for w in caught:
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return MotionStudyResult(study, tuple(notes), **out,
                              warnings=tuple(dict.fromkeys(str(w.message) for w in caught)))

@@ -28,7 +28,7 @@ from imubio import alignment, characterisation, checks, kinematics, markers, mot
 from imubio.c3d import Trial
 from imubio.comparison import EDGE_S, STAGE, TrialComparison, compare_trial, pooled_metrics  # noqa: F401 (04)
 from imubio.contract import ChainResult
-from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError
+from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.recordings import ImuSignals, common_rate, load_imu, load_markers, sensor_specs
 from imubio.rests import find_rests, stillest_window
 from imubio.study import Recording, Study
@@ -510,7 +510,7 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
     """
     fs = common_rate([ik.fs for ik in imu_trials.values()], "sit-to-stand recordings")
     window = f"the delay search window ±filters.max_delay_s = ±{max_delay_s:g} s"
-    pairs, longest = [], 0.0
+    pairs, longest, disagree = [], 0.0, []
     for name, mk, ik in _paired(marker_trials, imu_trials):
         x = signals.resample(mk.time, mk.omega_B, ik.time)
         y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
@@ -525,6 +525,16 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
             continue
         if checks.gyro_follows_markers(name, x, y):
             pairs.append((x, y))
+        else:
+            disagree.append(name)
+    if not pairs and disagree:
+        raise DegenerateInputError(
+            f"IMU and marker data overlap in time in {len(disagree)} sit-to-stand trial(s) ({', '.join(disagree)}), "
+            "but in none does the gyro follow the markers (the warnings say by how much), so no delay "
+            "can be estimated. Likely: the IMU is on another segment than the markers' (two units "
+            "exchanged), the calibration is another unit's (characterisation.calibration, imu.sensor_id), "
+            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, or the cluster "
+            "labels are exchanged")
     if not pairs:
         if 2 * max_delay_s + 10 / fs > longest:
             raise StudyError(f"{window} is longer than the trials allow (the longest is "
@@ -713,8 +723,7 @@ def run(study: Study, progress: bool = False) -> ChainResult:
     checks.recording_lists(study)
     if study.alignment == "motion":  # no static poses: R_B_S and the lag from the movement
         return motion.run(study)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with warnings_kept_on_failure() as caught:
         sensor_cal = characterise_sensor(study)
         segment_cal = calibrate_segment(study, sensor_cal)
         cutoff_hz, residuals = choose_marker_cutoff(study)
@@ -730,8 +739,6 @@ def run(study: Study, progress: bool = False) -> ChainResult:
         comparisons = {name: compare_trial(mk, ik, delay_gyro, delay_accel, arm)
                        for name, mk, ik in _paired(marker_trials, imu_trials)}
         checks.trial_agreement(comparisons)
-    for w in caught:  # pass them on to the caller (a notebook shows them)
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return StudyResult(study, sensor_cal, segment_cal, cutoff_hz, residuals, marker_trials,
                        imu_trials, delay_gyro, delay_accel, arm, arm_source, comparisons,
                        tuple(str(w.message) for w in caught))

@@ -572,3 +572,28 @@ def test_c3d_analog_offset_stored_as_float_is_subtracted_as_stored(tmp_path):
     scale32 = float(np.float32(scale))
     np.testing.assert_allclose(back.analogs, (raw - offsets.astype(np.float32)) * scale32, rtol=0, atol=1e-9)
     assert abs(back.analogs[:, 0] - (raw[:, 0] - 2048) * scale32).min() > 0.3 * scale  # not rounded
+
+
+def test_a_unit_on_the_wrong_segment_is_named_with_what_the_chain_warned(tmp_path):
+    # the knee session's thigh study reading the shank unit's channels (and its calibration):
+    # the data overlap in time, but the gyro follows no trial's markers. The error says that,
+    # names the likely causes, and carries the warnings that said why (the poses' residuals)
+    knee = Path(__file__).resolve().parents[1] / "data" / "knee"
+    text = (knee / "study.toml").read_text()
+    for a, b in (('["IMU_AX", "IMU_AY", "IMU_AZ"]', '["SHK_AX", "SHK_AY", "SHK_AZ"]'),
+                 ('["IMU_GX", "IMU_GY", "IMU_GZ"]', '["SHK_GX", "SHK_GY", "SHK_GZ"]'),
+                 ('files = ["characterisation.c3d"]', 'files = ["characterisation_shank.c3d"]'),
+                 ('ground_truth = "truth/truth.json"', '')):
+        assert a in text
+        text = text.replace(a, b)
+    for c3d in knee.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    (tmp_path / "study.toml").write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(DegenerateInputError) as caught:
+            pipeline.run(load_study(tmp_path / "study.toml"))
+    text = str(caught.value)
+    assert "overlap in time in 4 sit-to-stand trial(s)" in text and "in none does the gyro follow" in text
+    assert "another segment" in text and "another unit's" in text and "max_delay_s" in text
+    assert "before this, the chain warned:" in text and "eq. 1–5 leave residuals" in text
