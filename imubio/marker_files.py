@@ -72,6 +72,12 @@ def _on_frames(time: np.ndarray, rate: float, values: np.ndarray, path: Path, li
         row = int(np.flatnonzero(np.diff(k) <= 0)[0]) + 1
         raise error(f"{path}: line {line_of(row)}: time {time[row]:.6g} s does not come after the "
                     f"previous row's {time[row - 1]:.6g} s; sort the rows or fix the time column")
+    if len(k) > 2 and np.median(np.diff(k)) >= 2:   # dropped frames are a few, not every other one
+        step = float(np.median(np.diff(time)))
+        raise error(f"{path}: the time column steps by {step:.6g} s ({1 / step:.6g} Hz) but the rate is "
+                    f"{rate:g} Hz, which would leave {int(np.median(np.diff(k))) - 1} of every "
+                    f"{int(np.median(np.diff(k)))} frames empty; correct the rate (a TRC's DataRate, line 3) "
+                    "or the time column")
     start = float(np.round(x[0]))
     if abs(x[0] - start) > 0.01:
         warnings.warn(f"{path}: the first frame's time {time[0]:.6g} s is not a whole number of frames "

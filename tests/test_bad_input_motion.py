@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import motion
+from imubio import motion, pipeline
 from imubio.errors import DegenerateInputError, StudyError, TableError
 from imubio.study import load_study
 
@@ -331,3 +331,21 @@ def test_hdf5_quaternions_far_from_unit_norm_are_a_table_error_not_csv(lab):
     with pytest.raises(TableError, match=r"quaternion columns \(opt_quat\) have norm 2") as info:
         _run(_pose_hdf5(lab, q_scale=2.0))
     assert not isinstance(info.value, CSVError) and f"{TRIAL}_pose.h5" in str(info.value)
+
+
+@pytest.mark.parametrize("unit, scale, says", [("m", 1.0, "millimetres read as metres"),
+                                              ("mm", 1e-3, "metres read as millimetres")])
+def test_markers_in_the_wrong_length_unit_are_refused(tmp_path, unit, scale, says):
+    # gaitmap's marker CSV (mm) declared as metres, and the same table written in metres but
+    # declared as mm: a foot's markers 20 cm apart become 200 m or 0.2 mm, named before any number
+    gaitmap = Path(__file__).resolve().parents[1] / "data" / "real" / "gaitmap"
+    lines = (gaitmap / "mocap.csv").read_text().splitlines()
+    rows = [",".join([r.split(",")[0]] + [repr(float(v) * scale) if v else "" for v in r.split(",")[1:]])
+            for r in lines[2:]]
+    (tmp_path / "mocap.csv").write_text("\n".join(lines[:2] + rows) + "\n")
+    shutil.copy(gaitmap / "imu.csv", tmp_path / "imu.csv")
+    text = (gaitmap / "study_left_foot_csv.toml").read_text()
+    assert 'position_unit = "mm"' in text
+    (tmp_path / "study.toml").write_text(text.replace('position_unit = "mm"', f'position_unit = "{unit}"'))
+    with pytest.raises(StudyError, match=says):
+        pipeline.run(load_study(tmp_path / "study.toml"))

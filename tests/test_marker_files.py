@@ -96,6 +96,13 @@ def test_trc_time_off_grid(tmp_path):
         read_trc(_trc(tmp_path, "1\t0.00\t1\t2\t3\n2\t0.015\t1\t2\t3\n"))
 
 
+def test_trc_rate_that_disagrees_with_its_time_column(tmp_path):
+    # DataRate 100 Hz over rows 0.02 s apart: half the frames would be empty, silently
+    body = "".join(f"{k + 1}\t{0.02 * k:.2f}\t1\t2\t3\n" for k in range(20))
+    with pytest.raises(TRCError, match=r"steps by 0.02 s \(50 Hz\) but the rate is 100 Hz"):
+        read_trc(_trc(tmp_path, body))
+
+
 def test_trc_first_time_between_frames_warns(tmp_path):
     with pytest.warns(DataQualityWarning, match="not a whole number of frames"):
         trial = read_trc(_trc(tmp_path, "1\t0.003\t1\t2\t3\n2\t0.013\t1\t2\t3\n"))
