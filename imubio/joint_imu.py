@@ -40,7 +40,9 @@ Arrays are time-first; angles in degrees. Nothing here writes files.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -359,6 +361,41 @@ def compare_session(session, chains: dict, *, heading: str = "markers", offline:
         raise StudyError(f"{session.path}: {what} (docs/sessions.md); notebook 09 compares joints")
     return {j.name: compare_joint(chains[j.proximal], chains[j.distal], joint=j.joint, heading=heading,
                                   offline=offline) for j in session.joints}
+
+
+def angles_table(trial: JointTrial) -> pd.DataFrame:
+    """One trial's joint angles frame by frame, as ``imubio run`` writes them
+    (``joints/<joint>_<trial>.csv``): the time on the optical clock [s], each angle from the IMUs
+    and from the markers [°], whether the sample is compared and whether a gyro sat at a rail.
+
+    Examples
+    --------
+    >>> t = JointTrial("rise", "knee", "right", "markers", np.array([0.0, 0.01]),
+    ...                np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]]), np.full((2, 3), np.nan),
+    ...                np.array([True, False]), slice(0, 1), 0.0, np.zeros(2, bool))
+    >>> list(angles_table(t).columns)[:3]
+    ['time_s', 'flexion_imu_deg', 'adduction_imu_deg']
+    """
+    columns = {"time_s": np.round(trial.time, 6)}
+    for source, values in (("imu", trial.angles_imu), ("markers", trial.angles_markers)):
+        for k, angle in enumerate(joints.ANGLE_NAMES[trial.joint]):
+            columns[f"{angle}_{source}_deg"] = np.round(values[:, k], 3)
+    columns["compared"] = trial.used.astype(int)
+    columns["gyro_saturated"] = trial.saturated.astype(int)
+    return pd.DataFrame(columns)
+
+
+def write_angles(trials: dict[str, dict[str, JointTrial]], folder: Path) -> list[Path]:
+    """Every joint's and trial's :func:`angles_table` as ``folder/<joint>_<trial>.csv`` (the joint's
+    name with spaces as ``_``): 1e-3° and 1 µs, far below the angles' noise (0.1° and more)."""
+    written = []
+    for joint, by_trial in trials.items():
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, trial in by_trial.items():
+            path = folder / f"{re.sub(r'[^A-Za-z0-9_-]+', '_', joint)}_{name}.csv"
+            angles_table(trial).to_csv(path, index=False, lineterminator="\n", na_rep="")
+            written.append(path)
+    return written
 
 
 def unclipped(trials: dict[str, JointTrial]) -> dict[str, JointTrial]:

@@ -662,9 +662,12 @@ def run_cohort_notebook(table_path: Path, out: Path, *, progress: bool = True, h
 def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder, parameters) -> Path:
     """:func:`run_study` on a study of several sensors: each sensor's chain and notebooks into
     ``out/<sensor>/`` (laid out as a one-sensor run: its notebooks, figures, ``results.json``
-    and ``trials.csv``), the session notebooks (the joints, 09) and the session's
-    ``results.json`` (:func:`imubio.results.session_results`) and ``trials.csv`` (a row a
-    sensor and trial) in ``out``."""
+    and ``trials.csv``), the session notebooks (the joints, 09), each joint's angles frame by
+    frame (``joints/<joint>_<trial>.csv``, :func:`imubio.joint_imu.angles_table`) and the
+    session's ``results.json`` (:func:`imubio.results.session_results`) and ``trials.csv`` (a
+    row a sensor and trial) in ``out``. When the joints cannot be compared (no still start to
+    match the headings over, say), the sensors' reports are written all the same and
+    ``results.json``'s warnings say why the joints are missing."""
     import nbformat
 
     from imubio import chain_cache, joint_imu
@@ -692,8 +695,17 @@ def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder,
                         chains[name] = chain_cache.compute(study, caches[name], progress=progress)
                 except ImubioError as err:
                     raise RunError(f"sensor {name!r}: {err}") from None
-            compared = joint_imu.compare_session(session, chains) if session.joints else {}
+            compared, joint_failure = {}, None
+            if session.joints:
+                try:
+                    compared = joint_imu.compare_session(session, chains)
+                except ImubioError as err:      # each sensor's reports are still written
+                    joint_failure = f"joints: not compared: {err}"
             summary = results_mod.session_results(session, chains, compared)
+            if joint_failure is not None:
+                summary["warnings"].append(joint_failure)
+                joint_paths = []                # notebook 09 would only fail the same way
+            joint_imu.write_angles(compared, work / "joints")
             for name, paths in groups.items():
                 if paths:
                     (work / name / "figures").mkdir()

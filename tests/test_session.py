@@ -158,6 +158,26 @@ def test_session_results_are_each_sensors_one_sensor_results(knee_run):
         (s, t) for s in ("thigh", "shank") for t in ("sts_natural_1", "sts_natural_2", "sts_natural_3", "sts_fast_1")]
 
 
+def test_session_run_writes_each_joints_angles_frame_by_frame(knee_run):
+    # joints/<joint>_<trial>.csv: time [s] and each angle from the IMUs and the markers [°], the
+    # curves results.json summarises; they are JointTrial's, to the digits written
+    out, doc = knee_run
+    apart = joint_imu.compare_joint(_quiet(pipeline.run, load_study(KNEE / "study.toml")),
+                                    _quiet(pipeline.run, load_study(KNEE / "study_shank.toml")))
+    files = sorted(p.name for p in (out / "joints").glob("*.csv"))
+    assert files == sorted(f"right_knee_{n}.csv" for n in apart)
+    for name, trial in apart.items():
+        table = pd.read_csv(out / "joints" / f"right_knee_{name}.csv")
+        assert list(table.columns) == ["time_s"] + [f"{a}_{s}_deg" for s in ("imu", "markers") for a in (
+            "flexion", "adduction", "internal_rotation")] + ["compared", "gyro_saturated"]
+        np.testing.assert_allclose(table["time_s"], trial.time, atol=5e-7)
+        np.testing.assert_allclose(table[["flexion_imu_deg", "adduction_imu_deg", "internal_rotation_imu_deg"]],
+                                   trial.angles_imu, atol=5e-4)
+        assert table["compared"].sum() == trial.used.sum()
+    # a sit-to-stand: the knee flexes tens of degrees in the seated start
+    assert table["flexion_markers_deg"].max() > 60
+
+
 def test_session_joint_results_equal_the_two_studies_compared_apart(knee_run):
     _, doc = knee_run
     joint = doc["joints"]["right knee"]
@@ -259,3 +279,21 @@ def test_export_of_a_session_names_its_sensors_and_takes_one(tmp_path, monkeypat
     assert seen[0].segment.kind == "shank"
     assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shnak"]) == 2
     assert "no sensor 'shnak'; it lists thigh, shank; did you mean 'shank'" in capsys.readouterr().err
+
+
+def test_session_run_without_joints_still_writes_each_sensors_report(tmp_path, monkeypatch):
+    # the joints cannot be compared (here: no still start, as a session recorded without one):
+    # each sensor's results are written all the same, and results.json says why the joints are not
+    from imubio.errors import DegenerateInputError
+
+    def no_still_start(session, chains, **kw):
+        raise DegenerateInputError("trial 'sts_natural_1': the segments are still for only 0.00 s at the start")
+
+    monkeypatch.setattr(joint_imu, "compare_session", no_still_start)
+    out = _quiet(run_study, KNEE / "study_knee.toml", tmp_path / "run", progress=False, notebooks=False)
+    doc = results.load(out / "results.json")
+    assert list(doc["sensors"]) == ["thigh", "shank"] and doc["joints"] == {}
+    assert any(w.startswith("joints: not compared: trial 'sts_natural_1'") for w in doc["warnings"])
+    for sensor in ("thigh", "shank"):
+        assert results.load(out / sensor / "results.json")["trials"]
+    assert not list((out / "joints").glob("*.csv"))
