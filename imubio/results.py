@@ -82,7 +82,7 @@ def characterisation_results(study, folder: str | Path | None = None) -> dict:
         "frames": {"S": FRAMES["S"]},
         "imu_units": study.imu.units,
         "sensor": calibration_figures(cal, study.imu.units),
-        "summary": {k: v.to_numpy() for k, v in cal.summary().items()},
+        "summary": {k: v.to_numpy() for k, v in cal.summary(study.imu.accel_units, study.imu.gyro_units).items()},
         "rests": [[r.start, r.stop, lab] for r, lab in zip(cal.rests, cal.pose_labels)],
         "turns": [[t.start, t.stop] for t in cal.turns],
         "trials": {},

@@ -553,7 +553,8 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     ``out`` gets the executed notebooks (``NN_*.ipynb``), an HTML copy of each, ``figures/``,
     ``results.json`` (:mod:`imubio.results`) and ``trials.csv`` (one row a trial). A
     characterisation-only study (a sensor alone) runs notebook 01 and writes
-    ``calibration.json`` and ``calibration_imucal.json`` (:mod:`imubio.calibration_files`).
+    ``calibration.json`` and ``calibration_imucal.json`` (:mod:`imubio.calibration_files`), and
+    no ``trials.csv`` (it has no trials).
     All-or-nothing: everything is written to a working folder beside ``out`` and moved
     into place only when complete; an earlier run in ``out`` is replaced only while it is
     exactly what that run wrote (:func:`check_target`), so a user's file is never deleted.
@@ -635,7 +636,8 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
                     p.name: [results_mod.relative_text(w, study_file.parent) for w in
                              notebook_warnings(nbformat.read(work / p.name, as_version=4))]
                     for p in paths}
-            table.to_csv(work / "trials.csv", index=False, float_format="%.9g", lineterminator="\n")
+            if not study.characterisation_only:  # a sensor alone has no trials: no empty table
+                table.to_csv(work / "trials.csv", index=False, float_format="%.9g", lineterminator="\n")
             (work / RUN_MARKER).write_text(results_mod.dumps(summary), encoding="utf-8")
             (work / ".chain.pickle").unlink(missing_ok=True)  # the run's own; not a result
             swap_into_place(work, out)

@@ -60,28 +60,39 @@ class SensorCalibration:
         f_S = self.accel.apply(acc_V)
         return f_S, self.gyro.apply(gyro_V, f_S)
 
-    def summary(self) -> pd.DataFrame:
+    def summary(self, accel_units: str = "V", gyro_units: str = "V") -> pd.DataFrame:
         """One row per axis: zeros, sensitivities (SI and datasheet units), alignment.
 
-        Datasheet units use the standard g = 9.80665 m/s²; angles in degrees.
+        Each key carries the raw unit it is in: the study's ``imu.accel_units`` /
+        ``gyro_units`` (``"V"``, ``"counts"``, or an SI unit, for which the zero is in m/s² or
+        rad/s and the sensitivity a plain gain). Datasheet units use the standard
+        g = 9.80665 m/s²; angles in degrees.
+
+        >>> from imubio.unit import characterise_sensor
+        >>> from imubio.study import load_study
+        >>> list(characterise_sensor(load_study()).summary("counts", "counts"))[:3]
+        ['accel_zero_counts', 'accel_sensitivity_counts_per_mps2', 'accel_sensitivity_counts_per_g']
         """
         acc, gyr = self.accel, self.gyro
         g_rate = np.linalg.solve(gyr.K, gyr.G) * STANDARD_GRAVITY  # (rad/s) per g
         acc_axis = np.degrees(np.arccos(np.clip(np.diag(acc.axes_S), -1, 1)))
-        return pd.DataFrame(
-            {
-                "accel_zero_V": acc.zero_V,
-                "accel_sensitivity_V_per_mps2": acc.sensitivity,
-                "accel_sensitivity_mV_per_g": acc.sensitivity * STANDARD_GRAVITY * 1e3,
-                "accel_axis_to_S_axis_deg": acc_axis,
-                "gyro_zero_V": gyr.bias_V,
-                "gyro_sensitivity_V_per_radps": gyr.sensitivity,
-                "gyro_sensitivity_mV_per_dps": gyr.sensitivity * np.pi / 180 * 1e3,
-                "gyro_misalignment_deg": gyr.misalignment_deg(),
-                "gyro_g_sensitivity_dps_per_g": np.degrees(np.linalg.norm(g_rate, axis=1)),
-            },
-            index=pd.Index(list(_AXES), name="axis"),
-        )
+        columns = {}
+        if accel_units in ("V", "counts"):
+            u, per_g, milli = ("V", "mV", 1e3) if accel_units == "V" else ("counts", "counts", 1.0)
+            columns |= {f"accel_zero_{u}": acc.zero_V, f"accel_sensitivity_{u}_per_mps2": acc.sensitivity,
+                        f"accel_sensitivity_{per_g}_per_g": acc.sensitivity * STANDARD_GRAVITY * milli}
+        else:
+            columns |= {"accel_zero_mps2": acc.zero_V, "accel_gain": acc.sensitivity}
+        columns["accel_axis_to_S_axis_deg"] = acc_axis
+        if gyro_units in ("V", "counts"):
+            u, per_dps, milli = ("V", "mV", 1e3) if gyro_units == "V" else ("counts", "counts", 1.0)
+            columns |= {f"gyro_zero_{u}": gyr.bias_V, f"gyro_sensitivity_{u}_per_radps": gyr.sensitivity,
+                        f"gyro_sensitivity_{per_dps}_per_dps": gyr.sensitivity * np.pi / 180 * milli}
+        else:
+            columns |= {"gyro_zero_radps": gyr.bias_V, "gyro_gain": gyr.sensitivity}
+        columns["gyro_misalignment_deg"] = gyr.misalignment_deg()
+        columns["gyro_g_sensitivity_dps_per_g"] = np.degrees(np.linalg.norm(g_rate, axis=1))
+        return pd.DataFrame(columns, index=pd.Index(list(_AXES), name="axis"))
 
 
 def characterise(
