@@ -79,6 +79,8 @@ def _main(argv: list[str] | None = None) -> int:
     run.add_argument("--trial-figures", choices=("featured", "all"), default="featured",
                      help="per-trial figures for a few chosen trials (default; fast on many "
                           "trials) or for every trial")
+    run.add_argument("--figure-formats", default="png", metavar="LIST",
+                     help="what each figure is written as: png (default), or e.g. png,pdf or png,svg for a paper")
     run.add_argument("--record-goals", action="store_true",
                      help="with ground truth: record missed goals in results.json instead of failing "
                           "(the goals are set on the default twin; docs/goals.md)")
@@ -195,6 +197,7 @@ def _main(argv: list[str] | None = None) -> int:
 
             out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
                             html=not args.no_html, trial_figures=args.trial_figures,
+                            figure_formats=tuple(f.strip() for f in args.figure_formats.split(",") if f.strip()),
                             assert_goals=not args.record_goals)
             if not args.quiet:
                 print(f"imubio run: wrote {out}", file=sys.stderr)

@@ -57,6 +57,27 @@ def apply_style() -> None:
     plt.rcParams.update(STYLE)
 
 
+#: The environment variable naming the formats a run writes (``"png"``, ``"png,pdf"``): ``imubio run``
+#: sets it from ``--figure-formats`` (PNG by default); unset, as in ``make reproduce``, PNG and PDF.
+FORMATS_ENV = "IMUBIO_FIGURE_FORMATS"
+
+
+def figure_formats(formats: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The formats to write: ``formats``, else ``$IMUBIO_FIGURE_FORMATS``, else PNG and PDF.
+
+    >>> figure_formats(("svg",)), figure_formats()
+    (('svg',), ('png', 'pdf'))
+    """
+    if formats is None:
+        text = os.environ.get(FORMATS_ENV, "").strip()
+        formats = tuple(f.strip().lower() for f in text.split(",") if f.strip()) or ("png", "pdf")
+    bad = [f for f in formats if f not in _METADATA]
+    if bad or not formats:
+        raise ValueError(f"figure format(s) {', '.join(bad) or '(none)'}: use png, pdf or svg "
+                         "(e.g. --figure-formats png,pdf)")
+    return tuple(formats)
+
+
 def figures_folder(folder: str | os.PathLike | None = None) -> Path:
     """The folder figures go to: ``folder``, else ``$IMUBIO_FIGURES``, else the suite's ``figures/``
 
@@ -68,7 +89,7 @@ def figures_folder(folder: str | os.PathLike | None = None) -> Path:
 
 
 def save(fig, name: str, folder: str | os.PathLike | None = None,
-         formats: tuple[str, ...] = ("png", "pdf"), close: bool = True) -> list[Path]:
+         formats: tuple[str, ...] | None = None, close: bool = True) -> list[Path]:
     """Write ``fig`` as ``<folder>/<name>.<fmt>`` for each format, byte-identical on rerun.
 
     Parameters
@@ -80,8 +101,8 @@ def save(fig, name: str, folder: str | os.PathLike | None = None,
         (``fig3b_sts_natural_1``).
     folder : path, optional
         Output folder (default: see :func:`figures_folder`); created if missing.
-    formats : tuple of str
-        Any of ``"png"``, ``"pdf"``, ``"svg"``.
+    formats : tuple of str, optional
+        Any of ``"png"``, ``"pdf"``, ``"svg"`` (default: :func:`figure_formats`).
     close : bool
         Close the figure after writing, so that notebooks print no figure reprs.
 
@@ -102,9 +123,7 @@ def save(fig, name: str, folder: str | os.PathLike | None = None,
     out = figures_folder(folder)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for fmt in formats:
-        if fmt not in _METADATA:
-            raise ValueError(f"figure format {fmt!r} is not supported; use png, pdf or svg")
+    for fmt in figure_formats(formats):
         path = out / f"{name}.{fmt}"
         fig.savefig(path, format=fmt, metadata=_METADATA[fmt], bbox_inches="tight")
         written.append(path)
@@ -114,7 +133,7 @@ def save(fig, name: str, folder: str | os.PathLike | None = None,
 
 
 def show(fig, name: str, folder: str | os.PathLike | None = None,
-         formats: tuple[str, ...] = ("png", "pdf")) -> None:
+         formats: tuple[str, ...] | None = None) -> None:
     """Save ``fig`` like :func:`save`, display it once in the notebook, then close it.
 
     Outside a notebook this is :func:`save`. Returns nothing, so that a notebook cell

@@ -547,7 +547,7 @@ def reproduce(folder: str | os.PathLike | None = None, jobs: int | None = None,
 def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: int | None = None,
               progress: bool = True, html: bool = True, notebooks: bool = True,
               folder: str | os.PathLike | None = None, assert_goals: bool = True,
-              trial_figures: str = "featured") -> Path:
+              trial_figures: str = "featured", figure_formats: tuple[str, ...] = ("png",)) -> Path:
     """Run the study notebooks on ``study_path`` into ``out``; the repository is left untouched.
 
     ``out`` gets the executed notebooks (``NN_*.ipynb``), an HTML copy of each, ``figures/``,
@@ -569,6 +569,8 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     notebooks : bool — False: only ``results.json`` and ``trials.csv`` (what a cohort needs)
     trial_figures : {"featured", "all"} — per-trial figures for the few trials the notebooks
         show (fast on many trials), or for every trial
+    figure_formats : tuple of str — what each figure is written as: PNG (default; a PDF of
+        every figure costs more than its PNG), or with ``"pdf"`` / ``"svg"`` for a paper
     assert_goals : bool — a twin study's validation cells assert the goals (True), or only
         say which were missed (False: a cohort, whose ``results.json`` records them)
 
@@ -586,9 +588,14 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     """
     import nbformat
 
+    from imubio import figures
     from imubio import results as results_mod
     from imubio.session import load_session
 
+    try:
+        formats = {figures.FORMATS_ENV: ",".join(figures.figure_formats(tuple(figure_formats)))}
+    except ValueError as err:
+        raise RunError(str(err)) from None
     study_file = Path(study_path).resolve()
     session = load_session(study_file)  # a bad study stops here, before any kernel starts
     out = Path(out).absolute()
@@ -596,7 +603,7 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     if session.listed:
         return _run_session(session, out, jobs=jobs, progress=progress, html=html, notebooks=notebooks,
                             folder=folder, parameters={"study_path": str(study_file), "assert_goals": assert_goals,
-                                                       "trial_figures": trial_figures})
+                                                       "trial_figures": trial_figures}, formats=formats)
     study = session.studies[session.sensors[0]]
     # The paper's notebooks (01-04, 07) step through its static sets; a study aligned from
     # motion gets its report (08) instead.
@@ -620,7 +627,7 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
             shared = _shared_chain(study, work, progress) if paths and not study.characterisation_only else {}
             if paths:
                 summary, table = execute_all(
-                    paths, lambda p: work / p.name, env={"IMUBIO_FIGURES": str(work / "figures"), **shared},
+                    paths, lambda p: work / p.name, env={"IMUBIO_FIGURES": str(work / "figures"), **formats, **shared},
                     parameters={"study_path": str(study_file), "assert_goals": assert_goals,
                                 "trial_figures": trial_figures},
                     cwd_for=lambda p: p.parent,
@@ -661,7 +668,7 @@ def run_cohort_notebook(table_path: Path, out: Path, *, progress: bool = True, h
     return [out / p.name for p in paths]
 
 
-def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder, parameters) -> Path:
+def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder, parameters, formats) -> Path:
     """:func:`run_study` on a study of several sensors: each sensor's chain and notebooks into
     ``out/<sensor>/`` (laid out as a one-sensor run: its notebooks, figures, ``results.json``
     and ``trials.csv``), the session notebooks (the joints, 09), each joint's angles frame by
@@ -712,13 +719,13 @@ def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder,
                 if paths:
                     (work / name / "figures").mkdir()
                     execute_all(paths, lambda p, n=name: work / n / p.name, desc=f"run {name}",
-                                env={"IMUBIO_FIGURES": str(work / name / "figures"), SENSOR_ENV: name,
+                                env={"IMUBIO_FIGURES": str(work / name / "figures"), SENSOR_ENV: name, **formats,
                                      chain_cache.ENV: str(caches[name])}, **run)
                     summary["sensors"][name]["notebook_warnings"] = warnings_of(paths, work / name)
             if joint_paths:
                 (work / "figures").mkdir()
                 execute_all(joint_paths, lambda p: work / p.name, desc="run joints",
-                            env={"IMUBIO_FIGURES": str(work / "figures"),
+                            env={"IMUBIO_FIGURES": str(work / "figures"), **formats,
                                  chain_cache.ENV: os.pathsep.join(str(c) for c in caches.values())}, **run)
                 summary["notebook_warnings"] = warnings_of(joint_paths, work)
             for name, doc in summary["sensors"].items():

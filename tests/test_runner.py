@@ -47,6 +47,7 @@ def test_run_writes_every_part_and_leaves_repo_untouched(run_dir):
         assert any(c.get("outputs") for c in nb.cells if c.cell_type == "code"), name
         assert (out / name).with_suffix(".html").stat().st_size > 10_000
     assert {"fig_char_recording.png", "fig3b_sts_fast_1.png"} <= {p.name for p in (out / "figures").iterdir()}
+    assert not list((out / "figures").glob("*.pdf"))      # a user's run: PNG unless asked (--figure-formats)
     assert (out / "results.json").is_file() and (out / "trials.csv").is_file()
     assert not list(out.parent.glob(".run.partial-*"))
     assert _repo_state() == before, "imubio run changed notebooks/ or figures/ of the repository"
@@ -86,6 +87,28 @@ def test_run_failing_study_leaves_no_folder_and_one_paragraph(study, tmp_path):
     assert "notebook 0" in proc.stderr and "code cell" in proc.stderr, proc.stderr
     assert "'LTH_D'" in proc.stderr, proc.stderr  # the cause, as the library words it
     assert not out.exists() and not list(tmp_path.glob(".bad_run*"))
+
+
+def test_run_figure_formats_are_checked_before_anything_runs(tmp_path, capsys):
+    from imubio.__main__ import main
+
+    code = main(["run", str(ROOT / "data" / "study.toml"), "--out", str(tmp_path / "r"), "--figure-formats", "png,gif"])
+    err = capsys.readouterr().err
+    assert code == 2 and "figure format(s) gif: use png, pdf or svg" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_figures_write_the_formats_a_run_asks_for(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    from imubio import figures
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    monkeypatch.setenv(figures.FORMATS_ENV, "png")
+    assert [p.name for p in figures.save(fig, "a", folder=tmp_path, close=False)] == ["a.png"]
+    monkeypatch.setenv(figures.FORMATS_ENV, "png,svg")
+    assert [p.name for p in figures.save(fig, "b", folder=tmp_path)] == ["b.png", "b.svg"]
 
 
 def test_run_missing_study_stops_before_any_kernel(tmp_path):
