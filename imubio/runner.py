@@ -603,10 +603,12 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     if session.listed:
         return _run_session(session, out, jobs=jobs, progress=progress, html=html, notebooks=notebooks,
                             folder=folder, parameters={"study_path": str(study_file), "assert_goals": assert_goals,
-                                                       "trial_figures": trial_figures}, formats=formats)
+                                                       "trial_figures": trial_figures, "suite_demos": False},
+                            formats=formats)
     study = session.studies[session.sensors[0]]
     # The paper's notebooks (01-04, 07) step through its static sets; a study aligned from
-    # motion gets its report (08) instead.
+    # motion gets its report (08) instead. suite_demos=False: 07's BROAD benchmark does not
+    # depend on the study, so only the suite's own run (make reproduce) shows it.
     # A sensor alone gets 01 and its calibration files; a study naming a calibration file has
     # no static set for 01 to show.
     paths = study_notebooks(study, folder) if notebooks else []
@@ -629,7 +631,7 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
                 summary, table = execute_all(
                     paths, lambda p: work / p.name, env={"IMUBIO_FIGURES": str(work / "figures"), **formats, **shared},
                     parameters={"study_path": str(study_file), "assert_goals": assert_goals,
-                                "trial_figures": trial_figures},
+                                "trial_figures": trial_figures, "suite_demos": False},
                     cwd_for=lambda p: p.parent,
                     jobs=jobs or default_jobs(), progress=progress, html=html,
                     desc=f"run {study.name[:30]}", extra=compute)

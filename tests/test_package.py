@@ -363,11 +363,12 @@ def test_wheel_installed_outside_the_checkout_runs_a_twin_study(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     study_notebooks = runner.study_notebooks(load_study(user / "lab" / "lab_study.toml"))
     assert sorted(p.name for p in (user / "run").glob("*.ipynb")) == [p.name for p in study_notebooks]
-    nb = nbformat.read(user / "run" / "07_outlook_imu_only.ipynb", as_version=4)  # reads the shipped BROAD
+    nb = nbformat.read(user / "run" / "07_outlook_imu_only.ipynb", as_version=4)  # runs on the lab study
     assert not [o for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "error"]
     results = json.loads((user / "run" / "results.json").read_text())
-    assert results["trials"] and {"fig3b_sts_fast_1.png", "outlook_broad_07.png"} <= \
-        {p.name for p in (user / "run" / "figures").iterdir()}
+    shown = {p.name for p in (user / "run" / "figures").iterdir()}
+    assert results["trials"] and "fig3b_sts_fast_1.png" in shown
+    assert "outlook_broad_07.png" not in shown       # 07's BROAD part is the suite's own run's
     head = subprocess.run(f"{bindir / 'imubio'} inspect lab/pose_1.c3d | head -1", shell=True, capture_output=True,
                           text=True, env=env, cwd=user, timeout=120)
     assert head.stdout.startswith("File:") and head.stderr == "", head.stderr
