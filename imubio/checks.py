@@ -245,6 +245,51 @@ def dead_channels(imu: ImuSpec, name: str, accel_raw: np.ndarray, gyro_raw: np.n
 
 
 # --------------------------------------------------------------------------- anatomy
+#: A noise record's length [s]: refused below the first, warned below the second (the Allan
+#: deviation's bias instability sits at τ of tens to hundreds of seconds; docs/noise.md).
+NOISE_RECORD_S = (60.0, 600.0)
+#: |ω| above this in any 1-s mean of a noise record [°/s]: the sensor was moved.
+NOISE_STILL_DPS = 3.0
+
+
+def noise_record(name: str, omega_S: np.ndarray, fs: float) -> None:
+    """Refuse a ``[noise]`` record too short or not still for an Allan deviation; warn when short.
+
+    Parameters
+    ----------
+    omega_S : ndarray, shape (N, 3) — the calibrated gyro [rad/s]; fs — its rate [Hz]
+
+    Raises
+    ------
+    StudyError
+        Under the first of :data:`NOISE_RECORD_S` (seconds), or a 1-s mean of |ω| above :data:`NOISE_STILL_DPS`.
+
+    Warns
+    -----
+    DataQualityWarning
+        Under the second: the long-τ figures (bias instability, rate
+        random walk) are not resolved.
+    """
+    seconds = len(omega_S) / fs
+    short, enough = NOISE_RECORD_S
+    what = ("a still recording of the sensor alone, at least 10 minutes (better an hour or two), as "
+            "[noise] files")
+    if seconds < short:
+        raise StudyError(f"[noise] {name!r} is {_fmt(seconds, 3)} s long; the Allan deviation needs {what}")
+    block = max(int(fs), 1)
+    n = len(omega_S) // block
+    means = np.degrees(np.linalg.norm(omega_S[:n * block].reshape(n, block, 3).mean(axis=1), axis=1))
+    if np.nanmax(means) > NOISE_STILL_DPS:
+        k = int(np.nanargmax(means))
+        raise StudyError(f"[noise] {name!r} is not still: the gyro turns at {_fmt(means[k], 3)} °/s around "
+                         f"{_fmt(k * block / fs, 4)} s (a still sensor reads its noise, well under "
+                         f"{NOISE_STILL_DPS:g} °/s in any second); the Allan deviation needs {what}")
+    if seconds < enough:
+        warnings.warn(f"[noise] {name!r} is {_fmt(seconds / 60, 3)} min long: its white noise is measured, but "
+                      "the bias instability and rate random walk sit at averaging times it cannot resolve "
+                      "(they need 10 minutes at least, better an hour or two)", DataQualityWarning, stacklevel=3)
+
+
 #: The spread of a body segment's markers (median distance between two of them) a lab can have
 #: [m]: a cluster of 2 cm to a pelvis of 40 cm. A length unit read wrongly moves it 1000×.
 MARKER_SPREAD_M = (0.005, 5.0)

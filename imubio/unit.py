@@ -134,7 +134,8 @@ def characterise_noise(study: Study, sensor_cal: characterisation.SensorCalibrat
     Raises
     ------
     StudyError
-        The study has no ``[noise]`` recording.
+        The study has no ``[noise]`` recording, or it is under a minute long or not still
+        (:func:`imubio.checks.noise_record`; under ten minutes it warns).
     """
     from imubio.characterisation import noise
 
@@ -143,6 +144,8 @@ def characterise_noise(study: Study, sensor_cal: characterisation.SensorCalibrat
         raise StudyError(f"{study.path}: no [noise] recording; give a long still recording of the "
                          "sensor alone (at least 10 minutes, better an hour or two) as [noise] files = [...]")
     f_S, omega_S = sensor_cal.apply(imu.accel_raw, imu.gyro_raw)
+    checks.noise_record(study.noise[0].name if len(study.noise) == 1 else "the [noise] files",
+                        omega_S, imu.fs)
     acc_spec, gyr_spec = sensor_specs(study.imu)
     return noise.characterise_channels(
         f_S, omega_S, imu.fs, accel_bandwidth_hz=acc_spec.bandwidth_hz,

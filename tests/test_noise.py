@@ -5,11 +5,14 @@ Tolerances are the Allan deviation's own confidence intervals at 3σ (99.73 %), 
 allantools' equivalent degrees of freedom: a seed fails them about once in 370.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from imubio.characterisation import noise
 from imubio.errors import ImubioError
+from imubio.study import load_study
 
 CI3 = 0.9973
 
@@ -126,3 +129,33 @@ def test_noise_table_units_and_rows():
     assert set(table["density unit"]) == {"µg/√Hz", "(°/s)/√Hz"}
     # one-sided density √2·N of white noise of two-sided density 1e-3 m/s² = 144 µg/√Hz
     np.testing.assert_allclose(table.loc["accel x", "white density"], np.sqrt(2) * 1e-3 / 9.80665 * 1e6, rtol=0.05)
+
+
+@pytest.mark.parametrize("record, says", [("sts_natural_1.c3d", r"is 7\.03 s long"),
+                                          ("characterisation.c3d", "is not still: the gyro turns at")])
+def test_a_noise_record_too_short_or_not_still_is_refused(tmp_path, record, says):
+    # a sit-to-stand trial or the static set (it turns) listed as [noise]: no Allan deviation
+    # is printed as measured from them
+    from imubio import unit
+    from imubio.errors import StudyError
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    for c3d in data.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    text = (data / "study.toml").read_text().replace('files = ["still.c3d"]', f'files = ["{record}"]')
+    (tmp_path / "study.toml").write_text(text.replace('ground_truth = "truth/truth.json"', ""))
+    study = load_study(tmp_path / "study.toml")
+    with pytest.raises(StudyError, match=says):
+        unit.characterise_noise(study, unit.characterise_sensor(study))
+
+
+def test_a_short_noise_record_warns_that_its_long_times_are_not_resolved(monkeypatch):
+    # the twin's 2 h still cut to 5 min: the white noise is there, the bias instability is not
+    from imubio import checks
+    from imubio.errors import DataQualityWarning
+
+    rng = np.random.default_rng(5)
+    omega = np.radians(rng.normal(0, 0.3, (300 * 100, 3)))
+    with pytest.warns(DataQualityWarning, match="5 min long: its white noise is measured"):
+        checks.noise_record("still", omega, 100.0)
+    checks.noise_record("still", np.radians(rng.normal(0, 0.3, (700 * 10, 3))), 10.0)   # 11.7 min: fine
