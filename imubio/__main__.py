@@ -1,4 +1,4 @@
-"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE.c3d | compare A B``.
+"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE | compare A B``.
 
 ``reproduce`` runs the suite's notebooks in place on ``data/`` (``make reproduce``);
 ``run STUDY.toml --out DIR`` runs them on a study into DIR and leaves the repository
@@ -144,15 +144,20 @@ def _main(argv: list[str] | None = None) -> int:
     cmp.add_argument("b", help="results.json, or a run folder holding one")
     cmp.add_argument("--quiet", action="store_true", help="print only the verdict")
 
-    ins = sub.add_parser("inspect", help="summarise a C3D file before trusting it")
-    ins.add_argument("file", help="path to a .c3d file")
+    ins = sub.add_parser("inspect", help="summarise a file before trusting it or describing it in a study",
+                         description="C3D: markers, analog channels, gaps, defects. A text table (CSV, TXT): "
+                                     "preamble, delimiter, header rows, columns, the time column and its rate, "
+                                     "and the [imu.layout] that reads it. HDF5: datasets and attributes. TRC, "
+                                     "and a study file, checked as imubio run reads it.")
+    ins.add_argument("file", help="a .c3d, .csv/.txt, .h5/.hdf5, .trc or study .toml file")
 
     args = parser.parse_args(argv)
     try:
         if args.command == "inspect":
-            from imubio.c3d import inspect_report
+            from imubio.inspect_files import inspect_any
 
-            print(inspect_report(args.file))
+            text = inspect_any(args.file)
+            print(text, end="" if text.endswith("\n") else "\n")
         elif args.command == "compare":
             from imubio.reproducibility import compare_results
 
