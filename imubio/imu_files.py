@@ -21,6 +21,7 @@ or line, and what to do.
 from __future__ import annotations
 
 import csv
+import io
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -70,6 +71,17 @@ class TableLayout:
         times; without it, time = row number / ``rate_hz``.
     delimiter : str, default ","
         Field separator (``";"``, ``"\\t"``, ...).
+    skip_rows : int, default 0
+        Lines before the column names to skip (a vendor's preamble: Movella DOT's
+        ``DeviceTag:,…`` lines). A first line ``sep=,`` (a spreadsheet's hint) is always skipped.
+    comment : str, optional
+        Lines starting with this prefix are skipped wherever they are (Xsens MT Manager's ``//``).
+    time_wrap : float, optional
+        The period at which ``time_column`` wraps round, in ``time_unit`` (Movella's µs counter
+        ``SampleTimeFine``: 4294967296): the time is unwrapped.
+    time_origin : {"file", "first"}, default "file"
+        ``"first"``: time counts from the first sample (a clock since the epoch, as Shimmer's ms,
+        brought near the optical clock's zero; the delay search does the rest).
     sections_column : str, optional
         Column of section labels (imucal's annotated layout, ``characterisation.part_column``):
         rows come section by section, each a run of consecutive samples, and a counter in
@@ -87,7 +99,8 @@ class TableLayout:
     >>> TableLayout(header_rows=2, time_column=None, rate_hz=204.8,
     ...             index_column="sensor/axis")  # doctest: +NORMALIZE_WHITESPACE
     TableLayout(header_rows=2, time_column=None, time_unit='s', rate_hz=204.8,
-                index_column='sensor/axis', delimiter=',', sections_column=None)
+                index_column='sensor/axis', delimiter=',', skip_rows=0, comment=None, time_wrap=None,
+                time_origin='file', sections_column=None)
     """
 
     header_rows: int = 1
@@ -96,6 +109,10 @@ class TableLayout:
     rate_hz: float | None = None
     index_column: str | None = None
     delimiter: str = ","
+    skip_rows: int = 0
+    comment: str | None = None
+    time_wrap: float | None = None
+    time_origin: str = "file"
     sections_column: str | None = None
 
     def __post_init__(self) -> None:
@@ -111,6 +128,14 @@ class TableLayout:
                            "sample times, or the sampling rate for time = index / rate")
         if len(self.delimiter) != 1:
             raise CSVError(f"TableLayout: delimiter={self.delimiter!r}; expected one character")
+        if isinstance(self.skip_rows, bool) or int(self.skip_rows) != self.skip_rows or self.skip_rows < 0:
+            raise CSVError(f"TableLayout: skip_rows={self.skip_rows!r}; expected a count of lines ≥ 0")
+        if self.comment is not None and not (isinstance(self.comment, str) and self.comment.strip()):
+            raise CSVError(f"TableLayout: comment={self.comment!r}; expected the prefix of comment lines, e.g. '//'")
+        if self.time_wrap is not None and not (np.isfinite(self.time_wrap) and self.time_wrap > 0):
+            raise CSVError(f"TableLayout: time_wrap={self.time_wrap!r}; expected the clock's period in time_unit")
+        if self.time_origin not in ("file", "first"):
+            raise CSVError(f"TableLayout: time_origin={self.time_origin!r}; expected 'file' or 'first'")
 
 
 class _Table:
@@ -124,8 +149,8 @@ class _Table:
         if not path.is_file():
             raise CSVError(f"{path}: no such file")
         try:
-            with open(path, newline="", encoding="utf-8-sig") as fh:
-                rows = [row for _, row in zip(range(layout.header_rows), csv.reader(fh, delimiter=layout.delimiter))]
+            kept = self._kept_lines(path, layout)
+            rows = list(csv.reader([text for _, text in kept[:layout.header_rows]], delimiter=layout.delimiter))
         except (UnicodeDecodeError, csv.Error) as err:
             raise CSVError(f"{path}: cannot be read as a text table ({err})") from None
         if len(rows) < layout.header_rows:
@@ -137,19 +162,30 @@ class _Table:
             parts = [r[k].strip() for r in rows if k < len(r) and r[k].strip()]
             names.append("/".join(parts) if parts else f"column{k + 1}")
         self.names = names
+        self._numbers = [number for number, _ in kept[layout.header_rows:]]
         try:
-            self.df = pd.read_csv(path, sep=layout.delimiter, header=None, names=range(width),
-                                  skiprows=layout.header_rows, skipinitialspace=True,
-                                  encoding="utf-8-sig")
+            self.df = pd.read_csv(io.StringIO("\n".join(text for _, text in kept[layout.header_rows:])),
+                                  sep=layout.delimiter, header=None, names=range(width),
+                                  skipinitialspace=True)
         except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as err:
             raise CSVError(f"{path}: cannot be read as a table of {width} columns ({str(err).strip()}); "
                            "check TableLayout.delimiter and header_rows") from None
         if len(self.df) == 0:
             raise CSVError(f"{path}: no data rows after the {layout.header_rows} header row(s)")
 
+    @staticmethod
+    def _kept_lines(path: Path, layout: TableLayout) -> list[tuple[int, str]]:
+        """(1-based line number, text) of every line the table is made of: a first ``sep=`` line,
+        ``skip_rows`` lines, comment lines and blank lines left out."""
+        with open(path, newline="", encoding="utf-8-sig") as fh:
+            lines = fh.read().splitlines()
+        start = 1 if lines and lines[0].strip().strip('"').lower().startswith("sep=") else 0
+        return [(k + 1, text) for k, text in enumerate(lines) if k >= start + layout.skip_rows and text.strip()
+                and not (layout.comment and text.lstrip().startswith(layout.comment))]
+
     def line(self, row: int) -> int:
         """1-based line of data row ``row`` (0-based)."""
-        return self.layout.header_rows + row + 1
+        return self._numbers[row] if row < len(self._numbers) else self.layout.header_rows + row + 1
 
     def _layout_hint(self, name: str) -> str:
         """Why a column may be missing when the layout, not the name, is wrong: another
@@ -197,7 +233,12 @@ class _Table:
         """Sample times [s], shape (N,), from the time column or index / rate."""
         lay = self.layout
         if lay.time_column is not None:
-            t = self.numbers(lay.time_column, "time column") * _SECONDS_PER[lay.time_unit]
+            t = self.numbers(lay.time_column, "time column")
+            if lay.time_wrap is not None and np.isfinite(t).all():  # a counter that wraps round
+                t = np.unwrap(t, period=lay.time_wrap)
+            t = t * _SECONDS_PER[lay.time_unit]
+            if lay.time_origin == "first" and len(t):
+                t = t - t[0]
             self._check_increasing(t, lay.time_column, "time")
             if lay.time_unit == "s":
                 self._check_not_milliseconds(t, lay.time_column)

@@ -118,16 +118,16 @@ def _table(path: Path) -> str:
     empty = [names[j] for j in range(width) if names[j] not in text and np.isnan(data[:, j]).any()]
     if empty:
         out.append(f"Empty cells in: {', '.join(empty[:10])}")
-    layout = [f"header_rows = {max(len(header), 1)}"] if len(header) != 1 else []
+    layout = [f"skip_rows = {len(preamble)}"] if preamble else []
+    layout += [f"header_rows = {max(len(header), 1)}"] if len(header) != 1 else []
     if delim != ",":
         layout.append(f"delimiter = {delim!r}".replace("'", '"'))
     if clock:
         layout += clock[1]
     out.append("Read it with (in the study file, under [imu.layout] or [optical.layout]):")
     out += [f"  {ln}" for ln in layout] or ["  (the defaults: one header row, ',' between cells)"]
-    if sep_line or preamble:
-        out.append("  (the preamble lines must go first: the reader takes the column names from the first "
-                   "line; cut them, or export without them)")
+    if sep_line:
+        out.append("  (the first line, sep=, is skipped by itself)")
     return "\n".join(out) + "\n"
 
 

@@ -19,6 +19,11 @@ _LAYOUT = {
     "index_column": "a column counting samples (a logger's counter): time = index / `rate_hz`, so dropped "
                     "samples keep their times",
     "delimiter": "the field separator (default `,`; `;`, `\\t`, ...)",
+    "skip_rows": "lines to skip before the column names (a vendor's preamble; a first `sep=` line is always skipped)",
+    "comment": "the prefix of comment lines, skipped wherever they are (Xsens MT Manager's `//`)",
+    "time_wrap": "the period at which the time column wraps round, in `time_unit` (Movella's µs `SampleTimeFine`: "
+                 "4294967296)",
+    "time_origin": "`\"file\"` (default) or `\"first\"`: time from the first sample (a clock since the epoch)",
 }
 
 #: table → key → one line on what it means. ``""`` is the file's top level; ``sensors`` is

@@ -307,3 +307,56 @@ def test_read_imu_csv_names_a_layout_that_does_not_fit_the_file(tmp_path):
     with pytest.raises(LabelError, match=r"column 'unit/acc_q' not in .*; it has clock/t_ms"):  # no hint to give
         read_imu_csv(p, channels=["unit/acc_q"], layout=TableLayout(header_rows=2, time_column="clock/t_ms",
                                                                     time_unit="ms", delimiter=";"))
+
+
+# ------------------------------------------------------------------ vendors' layouts (issue 34)
+def test_movella_dot_preamble_and_wrapping_microsecond_clock(tmp_path):
+    # sep= line, seven preamble lines, then PacketCounter and SampleTimeFine, which wraps at 2^32 µs
+    n, step = 120, 16_667
+    t_us = (2**32 - 50 * step + step * np.arange(n)) % 2**32
+    rows = [f"{k + 1},{t_us[k]},{0.01 * k:.4f},0,9.81,0.1,0.2,0.3" for k in range(n)]
+    head = ["sep=,", "DeviceTag:,D422CD0045AB", "FirmwareVersion:,2.0.0", "AppVersion:,2022.0.0",
+            "SyncStatus:,Unsynced", "Filter Profile:,General", "Measurement Mode:,Custom Mode 4",
+            "StartTime: ,2023-01-01 10:00:00", "PacketCounter,SampleTimeFine,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z"]
+    path = tmp_path / "dot.csv"
+    path.write_text("\n".join(head + rows) + "\n")
+    layout = TableLayout(skip_rows=7, time_column="SampleTimeFine", time_unit="us", time_wrap=2**32)
+    time, values = read_imu_csv(path, channels=["Acc_X", "Gyr_Z"], layout=layout)
+    np.testing.assert_allclose(np.diff(time), step * 1e-6, rtol=0, atol=1e-9)   # across the wrap
+    np.testing.assert_allclose(values[:, 0], 0.01 * np.arange(n), atol=1e-9)
+    # without time_wrap the reader names the wrap as a time that does not increase
+    with pytest.raises(CSVError, match="not strictly increasing"):
+        read_imu_csv(path, channels=["Acc_X"], layout=TableLayout(skip_rows=7, time_column="SampleTimeFine",
+                                                                   time_unit="us"))
+
+
+def test_xsens_comment_lines_and_tabs(tmp_path):
+    # MT Manager's .txt: // lines (with the update rate), tab-separated, an empty cell
+    lines = ["// Start Time: Unknown", "// Update Rate: 100.0Hz", "// Filter Profile: human (46.1)",
+             "PacketCounter\tSampleTimeFine\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z"]
+    lines += [f"{k}\t{10_000 * k}\t0.1\t0.2\t9.8\t0\t0\t{0.5 if k != 3 else ''}" for k in range(10)]
+    path = tmp_path / "MT_0123.txt"
+    path.write_text("\n".join(lines) + "\n")
+    layout = TableLayout(comment="//", delimiter="\t", time_column="SampleTimeFine", time_unit="us")
+    time, values = read_imu_csv(path, channels=["Acc_Z", "Gyr_Z"], layout=layout)
+    np.testing.assert_allclose(np.diff(time), 0.01)
+    assert np.isnan(values[3, 1]) and values[4, 1] == 0.5
+
+
+def test_shimmer_units_line_trailing_delimiter_and_epoch_clock(tmp_path):
+    # Consensys: "sep=," then names and units (two header rows), a trailing comma, ms since the epoch
+    lines = ['"sep=,"', "Timestamp,Accel_X,Accel_Y,Accel_Z,", "ms,m/(s^2),m/(s^2),m/(s^2),"]
+    lines += [f"{1.6e12 + 5.0 * k:.1f},0.1,0.2,9.8," for k in range(40)]
+    path = tmp_path / "shimmer.csv"
+    path.write_text("\n".join(lines) + "\n")
+    layout = TableLayout(header_rows=2, time_column="Timestamp/ms", time_unit="ms", time_origin="first")
+    time, values = read_imu_csv(path, channels=["Accel_Z/m/(s^2)"], layout=layout)
+    assert time[0] == 0.0 and time[-1] == pytest.approx(39 * 0.005)
+    np.testing.assert_allclose(values[:, 0], 9.8)
+
+
+def test_layout_keys_are_checked(tmp_path):
+    for bad, says in ((dict(skip_rows=-1), "skip_rows"), (dict(time_wrap=0.0), "time_wrap"),
+                      (dict(time_origin="epoch"), "time_origin"), (dict(comment=" "), "comment")):
+        with pytest.raises(CSVError, match=says):
+            TableLayout(**bad)

@@ -30,7 +30,14 @@ def test_inspect_a_vendor_table_names_its_preamble_clock_and_rate(tmp_path):
     assert "Delimiter: ',' (from its sep= line)" in text and "Preamble (4 line(s)" in text
     assert "DeviceTag:,D422CD0045AB" in text
     assert "Time column: 'SampleTimeFine', steps of 16667 us → 59.9988 Hz" in text
-    assert 'time_unit = "us"' in text and "the preamble lines must go first" in text
+    assert 'time_unit = "us"' in text and "skip_rows = 3" in text
+
+
+def test_inspect_suggests_the_layout_that_reads_a_vendor_table(tmp_path):
+    path = _movella_dot(tmp_path / "dot.csv")
+    time, values = read_imu_csv(path, channels=["Gyr_Z"], layout=TableLayout(
+        skip_rows=3, time_column="SampleTimeFine", time_unit="us"))
+    np.testing.assert_allclose(np.diff(time), 0.016667, rtol=1e-9)
 
 
 def test_inspect_two_header_rows_gives_the_layout_that_reads_the_file():
