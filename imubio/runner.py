@@ -158,6 +158,21 @@ def _clean_metadata(nb) -> None:
         cell.metadata.pop("papermill", None)
 
 
+def _cell_label(nb, cell) -> str:
+    """What a reader knows a code cell by: its first comment, else the heading above it, else
+    its first line of code."""
+    lines = [ln.strip() for ln in cell.source.splitlines() if ln.strip()]
+    comment = next((ln.lstrip("# ").strip() for ln in lines if ln.startswith("#")), "")
+    if comment:
+        return f"'{comment[:70]}'"
+    index = nb.cells.index(cell)
+    heading = next((ln.lstrip("# ").strip() for c in reversed(nb.cells[:index]) if c.cell_type == "markdown"
+                    for ln in c.source.splitlines() if ln.startswith("#")), "")
+    if heading:
+        return f"under '{heading[:70]}'"
+    return f"`{lines[0][:70]}`" if lines else "an empty cell"
+
+
 def _cell_failure(nb, name: str, err) -> str:
     """One paragraph: which notebook and code cell failed, with the error's type and message."""
     code = [c for c in nb.cells if c.cell_type == "code"]
@@ -168,9 +183,7 @@ def _cell_failure(nb, name: str, err) -> str:
     if failed is None:
         where = f"notebook {name} failed"
     else:
-        first = next((ln.strip() for ln in code[failed].source.splitlines()
-                      if ln.strip() and not ln.strip().startswith("#")), "")
-        where = f"notebook {name} failed in code cell {failed + 1} of {len(code)} (`{first[:70]}`)"
+        where = f"notebook {name} failed in code cell {failed + 1} of {len(code)} ({_cell_label(nb, code[failed])})"
     hint = ""
     if ename == "AssertionError" and evalue.startswith("goals missed"):
         hint = ("\nThe goals (docs/goals.md) are the acceptance bar on the default twin; a study whose "

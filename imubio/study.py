@@ -387,9 +387,11 @@ def parse_study(doc: dict, where: Path, sensor: str | None = None) -> Study:
     try:
         return _parse_study(_Reader(doc, where), sensor)
     except StudyError as err:
-        if sensor is None:
-            raise
         text = str(err)
+        shared = ("filters", "poses", "sit_to_stand", "trials")   # the session's, not the sensor's
+        if sensor is None or (any(f"{t}." in text or f"[{t}]" in text for t in shared) and
+                              not any(f"{t}." in text or f"[{t}]" in text for t in SENSOR_TABLES)):
+            raise
         head = f"{where}: "  # say whose study it is: the sensor, then what was wrong
         text = (f"{head}sensor {sensor!r}: {text[len(head):]}" if text.startswith(head)
                 else f"{where}: sensor {sensor!r}: {text}")

@@ -247,6 +247,19 @@ def test_a_kernel_that_dies_is_a_run_error_not_a_hang(tmp_path):
     assert "dies.ipynb: its kernel died" in str(outcome["error"])
 
 
+def test_a_failed_cell_is_named_as_a_reader_knows_it():
+    # by its first comment, else the heading above it, never by "import pandas as pd"
+    err = type("CellError", (Exception,), {"ename": "ValueError", "evalue": "bad"})()
+    fail = [nbformat.v4.new_output("error", ename="ValueError", evalue="bad", traceback=[])]
+    cells = [nbformat.v4.new_markdown_cell("## Orientation from the calibrated IMU\n\ntext"),
+             nbformat.v4.new_code_cell("import pandas as pd\nx = 1", outputs=fail)]
+    msg = runner._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
+    assert "failed in code cell 1 of 1 (under 'Orientation from the calibrated IMU')" in msg
+    cells[1].source = "import pandas as pd\n# The COM's rise by strapdown\nx = 1"
+    msg = runner._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
+    assert "('The COM's rise by strapdown')" in msg
+
+
 def test_goal_miss_says_what_to_do():
     """A missed goal stops ``imubio run`` with the way out: --record-goals, or no ground_truth."""
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("validation.require(goals)", outputs=[

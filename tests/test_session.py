@@ -89,6 +89,8 @@ def _session_file(tmp_path) -> Path:
     (lambda b: b.replace('cluster = ["RSC1", "RSC2", "RSC3", "RSC4"]', 'cluster = ["RSC1", "RSC2"]'),
      r"sensor 'shank': segment.cluster names 2 marker"),
     (lambda b: b.replace('name = "shank"', 'name = "thigh"'), r"two sensors of \[\[sensors\]\] are named 'thigh'"),
+    # a table of the session's, not a sensor's: no sensor is blamed
+    (lambda b: b.replace("max_gap_s = 0.1", "max_gap_s = -1"), r"knee.toml: filters.max_gap_s is -1"),
     (lambda b: b.replace('name = "shank"', 'name = "left shank"'),
      r"sensor 2 of \[\[sensors\]\] has name = 'left shank'"),
     (lambda b: b.replace('name = "shank"', 'name = "figures"'), r"sensor 2 .*so not 'figures'"),
