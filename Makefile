@@ -28,7 +28,7 @@ test-slow: $(STAMP)
 
 # Another CPU (docs/testing.md): the regeneration, results and nbval tests again under OpenBLAS's
 # Haswell kernels, then Zen's with numpy's AVX2/AVX-512 loops off; then `make reproduce` under
-# Haswell's, after which `git status` must be clean (nothing committed changes on another CPU).
+# each, after which `git status` must be clean (nothing committed changes on another CPU).
 NO_SIMD    := X86_V3 X86_V4 AVX512_ICL AVX512_SPR
 REGEN      := tests/test_twin.py -m "slow or not slow" -k "regenerat or matches_committed"
 test-cpus: $(STAMP)
@@ -39,6 +39,9 @@ test-cpus: $(STAMP)
 	OPENBLAS_CORETYPE=Haswell $(MAKE) --no-print-directory reproduce
 	@test -z "$$(git status --porcelain)" || { git status --porcelain; \
 		echo "make reproduce under Haswell's kernels changed the checkout (docs/testing.md)"; exit 1; }
+	OPENBLAS_CORETYPE=Zen NPY_DISABLE_CPU_FEATURES="$(NO_SIMD)" $(MAKE) --no-print-directory reproduce
+	@test -z "$$(git status --porcelain)" || { git status --porcelain; \
+		echo "make reproduce under Zen's kernels without AVX2/AVX-512 changed the checkout (docs/testing.md)"; exit 1; }
 
 # ruff over the library, tests, benchmarks and notebooks (rules in pyproject.toml); part of `make test`.
 lint: $(STAMP)
