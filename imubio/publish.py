@@ -58,7 +58,8 @@ def images_match(png_a: bytes, png_b: bytes, tolerance: int = PIXEL_TOLERANCE) -
 
 def move_figures(new: Path, target: Path) -> list[str]:
     """Move every file of ``new`` into ``target``, keeping a figure in ``target`` whose picture is
-    unchanged (its PNG matches, :func:`images_match`); returns the names moved or kept as moved.
+    unchanged (its PNG matches, :func:`images_match`); returns the names moved in (the rest were
+    kept as they were).
 
     A figure's PDF or SVG follows its PNG's verdict; a figure written without a PNG replaces
     the one in place unless the bytes are equal.
