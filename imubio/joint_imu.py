@@ -41,6 +41,7 @@ Arrays are time-first; angles in degrees. Nothing here writes files.
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from imubio import joints, metrics, rotations, signals
-from imubio.errors import DegenerateInputError, StudyError
+from imubio.errors import AnatomyWarning, DegenerateInputError, StudyError
 from imubio.orientation import heading_offset, orientation_vqf, remove_heading_offset
 
 __all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "compare_joint_trial",
@@ -147,6 +148,28 @@ def _imu_segment_quat(result, name: str, *, offline: bool = False):
     q_E_S = orientation_vqf(omega_S, f_S, fs, offline=offline)
     q_B_S = rotations.quat_from_matrix(np.asarray(result.R_B_S_of(name), float))
     return time, fs, rotations.quat_multiply(q_E_S, rotations.quat_conjugate(q_B_S))
+
+
+#: Knee flexion from the markers below this [°] in a twentieth of a trial: no knee does it (it
+#: hyperextends by 10–15° at most); the segment frames are built from wrong landmarks.
+KNEE_FLEXION_FLOOR_DEG = -30.0
+
+
+def _knee_plausible(name: str, flexion_deg: np.ndarray, thigh, shank) -> None:
+    """Warn when the markers' knee flexion is impossible: the thigh's or shank's landmarks swapped
+    (condyles for malleoli, proximal for distal) or a side given wrongly make it read −80° and more."""
+    finite = flexion_deg[np.isfinite(flexion_deg)]
+    if finite.size < 20:
+        return
+    low = float(np.percentile(finite, 5))
+    if low < KNEE_FLEXION_FLOOR_DEG:
+        warnings.warn(
+            f"trial {name!r}: the knee's flexion from the markers reads {low:.0f}° or less in a twentieth of the "
+            f"trial (median {float(np.median(finite)):.0f}°), where a knee hyperextends by 10–15° at most: a "
+            f"segment's landmarks are swapped (the shank's condyles and malleoli: segment.landmarks of "
+            f"{shank.name!r}; the thigh's proximal and distal markers) or segment.side is wrong "
+            f"({thigh.name!r}: {thigh.side}, {shank.name!r}: {shank.side}); its angles are not to be trusted",
+            AnatomyWarning, stacklevel=3)
 
 
 def _gyro_rate_dps(result, name: str, time: np.ndarray) -> np.ndarray:
@@ -310,6 +333,8 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     side = side_p
     ang_imu = joints.joint_angles(R_E_Bp, R_E_Bd_turned, joint, side)
     ang_mk = joints.joint_angles(R_G_Bp, R_G_Bd, joint, side)
+    if joint == "knee":
+        _knee_plausible(name, ang_mk[:, 0], proximal.study.segment, distal.study.segment)
     used = np.isfinite(ang_imu).all(axis=1) & np.isfinite(ang_mk).all(axis=1)
     edge = time[0] + EDGE_S, time[-1] - EDGE_S
     used &= (time >= edge[0]) & (time <= edge[1])

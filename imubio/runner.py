@@ -719,16 +719,18 @@ def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder,
                         chains[name] = chain_cache.compute(study, caches[name], progress=progress)
                 except ImubioError as err:
                     raise RunError(f"sensor {name!r}: {err}") from None
-            compared, joint_failure = {}, None
+            compared, joint_notes = {}, []
             if session.joints:
-                try:
-                    compared = joint_imu.compare_session(session, chains)
-                except ImubioError as err:      # each sensor's reports are still written
-                    joint_failure = f"joints: not compared: {err}"
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    try:
+                        compared = joint_imu.compare_session(session, chains)
+                    except ImubioError as err:      # each sensor's reports are still written
+                        joint_paths = []            # notebook 09 would only fail the same way
+                        joint_notes.append(f"joints: not compared: {err}")
+                joint_notes[:0] = [f"joints: {w.message}" for w in caught]
             summary = results_mod.session_results(session, chains, compared)
-            if joint_failure is not None:
-                summary["warnings"].append(joint_failure)
-                joint_paths = []                # notebook 09 would only fail the same way
+            summary["warnings"] += list(dict.fromkeys(joint_notes))
             joint_imu.write_angles(compared, work / "joints")
             for name, paths in groups.items():
                 if paths:

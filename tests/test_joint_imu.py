@@ -168,3 +168,24 @@ def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, tmp_path):
     metrics = joint["sts_natural_1"].metrics()
     for angle, goal in KNEE_GOALS_DEG.items():
         assert metrics[f"{angle}_rmse_deg"] <= goal, (angle, metrics)
+
+
+def test_a_shank_with_its_condyles_and_malleoli_swapped_is_named(tmp_path, thigh, by_markers):
+    # the markers' knee then flexes by −74 to −174° (no truth needed to see it); the true
+    # session's knee never goes below −30° in a twentieth of a trial, and says nothing
+    from imubio.errors import AnatomyWarning
+
+    assert all(np.percentile(t.angles_markers[:, 0], 5) > joint_imu.KNEE_FLEXION_FLOOR_DEG for t in by_markers.values())
+    for c3d in KNEE.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    text = (KNEE / "study_shank.toml").read_text()
+    right = 'lateral_malleolus = "RLM", medial_malleolus = "RMM", lateral_condyle = "RLTC", medial_condyle = "RMTC"'
+    assert right in text
+    text = text.replace(right, 'lateral_malleolus = "RLTC", medial_malleolus = "RMTC", lateral_condyle = "RLM", '
+                               'medial_condyle = "RMM"').replace('ground_truth = "truth/shank/truth.json"', "")
+    (tmp_path / "study_shank.toml").write_text(text)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        swapped = pipeline.run(load_study(tmp_path / "study_shank.toml"))
+    with pytest.warns(AnatomyWarning, match="landmarks are swapped .*condyles and malleoli"):
+        joint_imu.compare_joint(thigh, swapped)
