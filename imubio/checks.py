@@ -290,60 +290,6 @@ def noise_record(name: str, omega_S: np.ndarray, fs: float) -> None:
                       "(they need 10 minutes at least, better an hour or two)", DataQualityWarning, stacklevel=3)
 
 
-#: The spread of a body segment's markers (median distance between two of them) a lab can have
-#: [m]: a cluster of 2 cm to a pelvis of 40 cm. A length unit read wrongly moves it 1000×.
-MARKER_SPREAD_M = (0.005, 5.0)
-
-
-def marker_scale(name: str, path, labels, points: np.ndarray) -> None:
-    """Refuse markers whose spread is not a body segment's: metres read as mm, or mm as metres.
-
-    Parameters
-    ----------
-    name : str — the recording; path — its marker file (for the message)
-    labels : the markers, shape (M,) names
-    points : ndarray, shape (N, M, 3) — their positions as read [m]; NaN where unseen
-
-    Raises
-    ------
-    StudyError
-        The median distance between two markers is below 5 mm or above 5 m.
-
-    Examples
-    --------
-    >>> p = np.array([[[0, 0, 0], [0.1, 0, 0], [0, 0.08, 0]]], float)
-    >>> marker_scale("pose_1", "pose_1.c3d", ["A", "B", "C"], p)
-    >>> try:
-    ...     marker_scale("pose_1", "pose_1.trc", ["A", "B", "C"], p * 1e-3)
-    ... except StudyError as err:
-    ...     print(str(err).split(" (median")[0])
-    pose_1.trc: the markers A, B, C lie only 0.1 mm apart
-    """
-    pts = np.asarray(points, float)
-    if pts.ndim != 3 or pts.shape[1] < 2:
-        return
-    i, j = np.triu_indices(pts.shape[1], 1)
-    with np.errstate(invalid="ignore"):
-        d = np.linalg.norm(pts[:, i] - pts[:, j], axis=-1)
-    d = d[np.isfinite(d)]
-    if d.size == 0:
-        return
-    spread = float(np.median(d))
-    low, high = MARKER_SPREAD_M
-    if low <= spread <= high:
-        return
-    shown = ", ".join(labels)
-    fix = ("its length unit: a C3D file's POINT:UNITS, a TRC's Units (header line 3), or a marker "
-           "CSV's optical.position_unit in the study")
-    if spread < low:
-        raise StudyError(f"{path}: the markers {shown} lie only {_fmt(spread * 1e3, 2)} mm apart (median) in "
-                         f"{name!r}, where a body segment's markers lie centimetres apart: coordinates in "
-                         f"metres read as millimetres? Check {fix}")
-    raise StudyError(f"{path}: the markers {shown} lie {_fmt(spread, 3)} m apart (median) in {name!r}, where "
-                     f"a body segment's markers lie centimetres apart: coordinates in millimetres read as "
-                     f"metres? Check {fix}")
-
-
 def anatomical_markers(segment: SegmentSpec, name: str, proximal: np.ndarray, lateral: np.ndarray,
                        medial: np.ndarray) -> None:
     """Refuse anatomical labels whose distances are not a thigh's (proximal swapped).

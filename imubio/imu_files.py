@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -148,13 +149,26 @@ class _Table:
         self.layout = layout
         if not path.is_file():
             raise CSVError(f"{path}: no such file")
+        hr = layout.header_rows
         try:
-            kept = self._kept_lines(path, layout)
-            rows = list(csv.reader([text for _, text in kept[:layout.header_rows]], delimiter=layout.delimiter))
+            with open(path, newline="", encoding="utf-8-sig") as fh:
+                first = fh.readline()
+                # a first "sep=," line (a spreadsheet's hint) and the layout's preamble come first
+                self._lead = (1 if first.strip().strip('"').lower().startswith("sep=") else 0) + layout.skip_rows
+                fh.seek(0)
+                if layout.comment:  # comment lines may sit anywhere: every line is looked at
+                    kept = [(k + 1, text) for k, text in enumerate(fh.read().splitlines())
+                            if k >= self._lead and text.strip() and not text.lstrip().startswith(layout.comment)]
+                    head, self._numbers = [t for _, t in kept[:hr]], [n for n, _ in kept[hr:]]
+                    source, skip = io.StringIO("\n".join(t for _, t in kept[hr:])), 0
+                else:               # the common case: pandas reads the file itself
+                    head = list(itertools.islice(fh, self._lead, self._lead + hr))
+                    self._numbers, source, skip = None, path, self._lead + hr
+            rows = list(csv.reader(head, delimiter=layout.delimiter))
         except (UnicodeDecodeError, csv.Error) as err:
             raise CSVError(f"{path}: cannot be read as a text table ({err})") from None
-        if len(rows) < layout.header_rows:
-            raise CSVError(f"{path}: has {len(rows)} lines, fewer than the {layout.header_rows} "
+        if len(rows) < hr:
+            raise CSVError(f"{path}: has {len(rows)} lines, fewer than the {hr} "
                            "header rows of the layout")
         width = max(len(r) for r in rows)
         names = []
@@ -162,30 +176,20 @@ class _Table:
             parts = [r[k].strip() for r in rows if k < len(r) and r[k].strip()]
             names.append("/".join(parts) if parts else f"column{k + 1}")
         self.names = names
-        self._numbers = [number for number, _ in kept[layout.header_rows:]]
         try:
-            self.df = pd.read_csv(io.StringIO("\n".join(text for _, text in kept[layout.header_rows:])),
-                                  sep=layout.delimiter, header=None, names=range(width),
-                                  skipinitialspace=True)
+            self.df = pd.read_csv(source, sep=layout.delimiter, header=None, names=range(width), skiprows=skip,
+                                  skipinitialspace=True, encoding="utf-8-sig")
         except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as err:
             raise CSVError(f"{path}: cannot be read as a table of {width} columns ({str(err).strip()}); "
                            "check TableLayout.delimiter and header_rows") from None
         if len(self.df) == 0:
-            raise CSVError(f"{path}: no data rows after the {layout.header_rows} header row(s)")
-
-    @staticmethod
-    def _kept_lines(path: Path, layout: TableLayout) -> list[tuple[int, str]]:
-        """(1-based line number, text) of every line the table is made of: a first ``sep=`` line,
-        ``skip_rows`` lines, comment lines and blank lines left out."""
-        with open(path, newline="", encoding="utf-8-sig") as fh:
-            lines = fh.read().splitlines()
-        start = 1 if lines and lines[0].strip().strip('"').lower().startswith("sep=") else 0
-        return [(k + 1, text) for k, text in enumerate(lines) if k >= start + layout.skip_rows and text.strip()
-                and not (layout.comment and text.lstrip().startswith(layout.comment))]
+            raise CSVError(f"{path}: no data rows after the {hr} header row(s)")
 
     def line(self, row: int) -> int:
         """1-based line of data row ``row`` (0-based)."""
-        return self._numbers[row] if row < len(self._numbers) else self.layout.header_rows + row + 1
+        if self._numbers is not None and row < len(self._numbers):
+            return self._numbers[row]
+        return self._lead + self.layout.header_rows + row + 1
 
     def _layout_hint(self, name: str) -> str:
         """Why a column may be missing when the layout, not the name, is wrong: another

@@ -33,7 +33,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from imubio import alignment, checks, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
+from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
 from imubio.contract import ChainResult, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.imu_files import read_pose_hdf5, read_pose_table, uniform_rate
@@ -197,7 +197,6 @@ def _marker_pose(study: Study, rec: Recording):
         return markers.fill_gaps(trial.markers(list(labels)), fs, study.max_gap_s)
 
     cluster = list(seg.cluster)
-    checks.marker_scale(rec.name, rec.markers_file, cluster, trial.markers(cluster))
     if seg.kind == "cluster":
         if len(cluster) < 3:
             raise StudyError(f"segment.kind is 'cluster' but segment.cluster names {cluster}; "

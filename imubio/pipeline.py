@@ -138,7 +138,6 @@ def pose_measurements(study: Study, sensor_cal: characterisation.SensorCalibrati
     for rec in study.poses:
         imu = load_imu(study.imu, rec)
         trial = load_markers(rec)
-        checks.marker_scale(rec.name, rec.markers_file, seg.cluster, trial.markers(list(seg.cluster)))
         try:
             rests = find_rests(imu.accel_raw, imu.gyro_raw, imu.fs)
         except DegenerateInputError as err:
@@ -339,7 +338,6 @@ def cluster_points(study: Study, recording: Recording) -> tuple[Trial, np.ndarra
     """The trial and its cluster markers, shape (N, M, 3) [m], gaps filled up to max_gap_s."""
     trial = load_markers(recording)
     points = trial.markers(list(study.segment.cluster))
-    checks.marker_scale(recording.name, recording.markers_file, study.segment.cluster, points)
     return trial, markers.fill_gaps(points, trial.point_rate, study.max_gap_s)
 
 

@@ -116,6 +116,60 @@ def common_rate(rates: list[float], what: str) -> float:
     return float(np.median(rates))
 
 
+#: The spread of a recording's markers (median distance between two of them) a lab can have
+#: [m]: a cluster of 2 cm to a whole body's markers, about a metre. A length unit read wrongly moves it 1000×.
+MARKER_SPREAD_M = (0.005, 5.0)
+
+
+def marker_scale(name: str, path, labels, points: np.ndarray) -> None:
+    """Refuse markers whose spread is not a body segment's: metres read as mm, or mm as metres.
+
+    Parameters
+    ----------
+    name : str — the recording; path — its marker file (for the message)
+    labels : the markers, shape (M,) names
+    points : ndarray, shape (N, M, 3) — their positions as read [m]; NaN where unseen
+
+    Raises
+    ------
+    StudyError
+        The median distance between two markers is below 5 mm or above 5 m.
+
+    Examples
+    --------
+    >>> p = np.array([[[0, 0, 0], [0.1, 0, 0], [0, 0.08, 0]]], float)
+    >>> marker_scale("pose_1", "pose_1.c3d", ["A", "B", "C"], p)
+    >>> try:
+    ...     marker_scale("pose_1", "pose_1.trc", ["A", "B", "C"], p * 1e-3)
+    ... except StudyError as err:
+    ...     print(str(err).split(" (median")[0])
+    pose_1.trc: the markers A, B, C lie only 0.1 mm apart
+    """
+    pts = np.asarray(points, float)
+    if pts.ndim != 3 or pts.shape[1] < 2:
+        return
+    i, j = np.triu_indices(pts.shape[1], 1)
+    with np.errstate(invalid="ignore"):
+        d = np.linalg.norm(pts[:, i] - pts[:, j], axis=-1)
+    d = d[np.isfinite(d)]
+    if d.size == 0:
+        return
+    spread = float(np.median(d))
+    low, high = MARKER_SPREAD_M
+    if low <= spread <= high:
+        return
+    shown = ", ".join(list(labels)[:6]) + (f" and {len(labels) - 6} more" if len(labels) > 6 else "")
+    fix = ("its length unit: a C3D file's POINT:UNITS, a TRC's Units (header line 3), or a marker "
+           "CSV's optical.position_unit in the study")
+    if spread < low:
+        raise StudyError(f"{path}: the markers {shown} lie only {spread * 1e3:.2g} mm apart (median) in "
+                         f"{name!r}, where markers on a body lie centimetres to a metre apart: coordinates in "
+                         f"metres read as millimetres? Check {fix}")
+    raise StudyError(f"{path}: the markers {shown} lie {spread:.3g} m apart (median) in {name!r}, where "
+                     f"markers on a body lie centimetres to a metre apart: coordinates in millimetres read as "
+                     f"metres? Check {fix}")
+
+
 def load_markers(recording: Recording) -> Trial:
     """Read the markers of ``recording``: its TRC file, marker CSV or C3D file.
 
@@ -125,14 +179,18 @@ def load_markers(recording: Recording) -> Trial:
     from imubio.marker_files import read_marker_csv, read_trc
 
     if recording.trc is not None:
-        return read_trc(recording.trc)
-    if recording.markers_csv is not None:
-        return read_marker_csv(recording.markers_csv, recording.marker_layout or TableLayout(),
-                               recording.marker_unit)
-    if recording.c3d is None:
+        trial = read_trc(recording.trc)
+    elif recording.markers_csv is not None:
+        trial = read_marker_csv(recording.markers_csv, recording.marker_layout or TableLayout(),
+                                recording.marker_unit)
+    elif recording.c3d is None:
         raise StudyError(f"recording {recording.name!r} has no marker file (c3d, trc or markers_csv), "
                          "but markers are needed")
-    return read_c3d(recording.c3d)
+    else:
+        trial = read_c3d(recording.c3d)
+    # one check for every reader and every chain: a length unit read wrongly moves markers 1000×
+    marker_scale(recording.name, recording.markers_file, trial.point_labels, trial.points)
+    return trial
 
 
 def sensor_specs(imu: ImuSpec) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSensorSpec]:
