@@ -28,6 +28,7 @@ parts:
       - file: docs/c3d
       - file: docs/real_recordings
       - file: docs/other_protocols
+      - file: docs/vendor_files
       - file: docs/twin
       - file: docs/goals
       - file: docs/frames

@@ -1,4 +1,5 @@
-"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE | compare A B``.
+"""Command line: ``imubio reproduce | run | cohort | generate | export | init DIR | inspect FILE | check STUDY |
+compare A B``.
 
 ``reproduce`` runs the suite's notebooks in place on ``data/`` (``make reproduce``);
 ``run STUDY.toml --out DIR`` runs them on a study into DIR and leaves the repository
@@ -151,8 +152,20 @@ def _main(argv: list[str] | None = None) -> int:
                                      "and a study file, checked as imubio run reads it.")
     ins.add_argument("file", help="a .c3d, .csv/.txt, .h5/.hdf5, .trc or study .toml file")
 
+    chk = sub.add_parser("check", help="load a study and read every recording, without running notebooks",
+                         description="What imubio run would meet first, in seconds: the study's keys, its files, "
+                                     "the labels it names, units, the markers' length unit and each IMU clock. "
+                                     "Exit 0 when there is no problem, 2 when there is (each named).")
+    chk.add_argument("study", help="a study .toml file")
+
     args = parser.parse_args(argv)
     try:
+        if args.command == "check":
+            from imubio.study_check import check_study
+
+            ok, lines = check_study(args.study)
+            print("\n".join(lines))
+            return 0 if ok else 2
         if args.command == "inspect":
             from imubio.inspect_files import inspect_any
 

@@ -43,11 +43,12 @@ def _library_digest() -> bytes:
 
 def _study_files(study) -> list[Path]:
     files = [Path(study.path)] if getattr(study, "path", None) else []
-    for recs in (study.characterisation, study.poses, study.sit_to_stand):
+    for recs in (study.characterisation, study.poses, study.sit_to_stand, study.trials):
         for rec in recs:
             files += [v for f in dataclasses.fields(rec) if isinstance(v := getattr(rec, f.name), Path)]
-    if study.ground_truth is not None:
-        files.append(Path(study.ground_truth))
+    # a calibration or sections file edited since must not serve the old result
+    files += [Path(p) for p in (study.ground_truth, study.calibration_file, study.sections)
+              if p is not None]
     return list(dict.fromkeys(files))
 
 

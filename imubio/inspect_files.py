@@ -44,6 +44,11 @@ def inspect_any(path: str | os.PathLike) -> str:
         from imubio.c3d import inspect_report
 
         return inspect_report(path)
+    from imubio.vendor_files import match_vendor
+
+    vendor = match_vendor(path) if suffix not in (".trc", ".toml") else None
+    if vendor is not None:
+        return _vendor(path, vendor) + ("\n" + _hdf5(path) if vendor == "apdm" else "")
     if suffix in (".h5", ".hdf5", ".hdf") or head.startswith(b"\x89HDF"):
         return _hdf5(path)
     if suffix == ".trc":
@@ -54,6 +59,62 @@ def inspect_any(path: str | os.PathLike) -> str:
         raise InspectError(f"{path}: a binary file of a kind imubio does not read (C3D, HDF5 and text "
                            "tables it does); export it as C3D or CSV")
     return _table(path)
+
+
+# ------------------------------------------------------------------------------ vendors' files
+def _vendor(path: Path, vendor: str) -> str:
+    """What a vendor's reader makes of ``path``, and the ``[imu]`` lines that read it."""
+    import warnings
+
+    from imubio.vendor_files import VENDORS, read_vendor
+
+    spec = VENDORS[vendor]
+    out = [f"File: {path}", f"Kind: {spec.label} (imu.source = \"{vendor}\")"]
+    device = None
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rec = read_vendor(path, vendor)
+            except ImubioError as err:
+                device = _first_device(path, vendor, str(err))
+                if device is None:
+                    raise
+                rec = read_vendor(path, vendor, device=device)
+    except ImubioError as err:
+        out.append(f"Read as {vendor}: no — {err}")
+        return "\n".join(out) + "\n"
+    span = rec.time[-1] - rec.time[0]
+    out.append(f"Clock: {rec.clock}; {len(rec.time)} samples at {rec.fs:.6g} Hz ({span:.4g} s)"
+               + (f"; the header says {rec.header_rate_hz:g} Hz" if rec.header_rate_hz else ""))
+    if rec.dropped:
+        out.append(f"Dropped packets: {rec.dropped}")
+    out += [f"Note: {w.message}" for w in caught]
+    out.append(f"Channels read: {', '.join(rec.columns)}")
+    f = np.linalg.norm(rec.accel, axis=1)
+    w = np.degrees(np.linalg.norm(rec.gyro, axis=1))
+    out.append(f"Accelerometer: median |f| {np.nanmedian(f):.4g} m/s² ({np.nanmedian(f) / 9.80665:.3g} g; "
+               "about 1 g at rest means the units are right)")
+    out.append(f"Gyro: median |ω| {np.nanmedian(w):.3g} °/s, 99th percentile {np.nanpercentile(w, 99):.4g} °/s")
+    if rec.orientation is not None:
+        out.append("Orientation: the vendor's quaternion is in the file (kept for the outlook notebook)")
+    out.append("Read it with (in the study file):")
+    out.append("  [imu]")
+    out.append(f"  source = \"{vendor}\"")
+    if device is not None:
+        out.append(f"  device = \"{device}\"   # the file holds several sensors; pick yours")
+    out.append(f"  # and in each trial: {{ c3d = \"….c3d\", imu = \"{path.name}\" }}")
+    return "\n".join(out) + "\n"
+
+
+def _first_device(path: Path, vendor: str, message: str) -> str | None:
+    """The first sensor a 'several sensors' message names (APDM's id), to show one of them."""
+    import re
+
+    if vendor == "apdm":
+        m = re.search(r"among ([^ ,(]+)", message)
+        return m.group(1) if m else None
+    return None
 
 
 # ------------------------------------------------------------------------------ text tables

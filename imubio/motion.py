@@ -36,7 +36,6 @@ import pandas as pd
 from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
 from imubio.contract import ChainResult, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
-from imubio.imu_files import read_pose_hdf5, read_pose_table, uniform_rate
 from imubio.study import LANDMARKS, RAW_UNITS, Recording, Study
 from imubio.unit import characterise_sensor
 
@@ -73,6 +72,7 @@ class ImuRates:
     saturated : ndarray of bool, shape (N,), or None — samples at a rail
         (``sensor.saturated_samples``); None when the rails are not known (a logger's SI
         output without ``imu.accel_rails`` and ``imu.gyro_rails`` in the study)
+    clock : str, clock_offset_s : float or None — as ``recordings.ImuSignals`` (IMU minus optical [s])
     """
 
     name: str
@@ -82,6 +82,15 @@ class ImuRates:
     f_S: np.ndarray
     calibration: str
     saturated: np.ndarray | None = None
+    clock: str = "optical"
+    clock_offset_s: float | None = None
+
+
+def clock_figures(imu) -> dict:
+    """An IMU on its own clock: the offset found (IMU minus optical [s]) and how; nothing for one clock."""
+    if imu.clock_offset_s is None:
+        return {}
+    return {"imu_clock_offset_s": imu.clock_offset_s, "imu_clock": imu.clock}
 
 
 def imu_rates(study: Study, rec: Recording) -> ImuRates:
@@ -117,17 +126,20 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
     >>> round(rates.fs, 6), rates.omega_S.shape[1], rates.calibration.startswith("characterisation")
     (500.0, 3, True)
     """
-    from imubio.recordings import load_imu, sensor_specs
+    from imubio.clocks import trial_imu
+    from imubio.recordings import sensor_specs
 
-    sig = load_imu(study.imu, rec)  # checks the channels; g and °/s already in SI, volts as volts
+    calibrated = bool(study.characterisation) or study.calibration_file is not None
+    cal = characterise_sensor(study) if calibrated else None
+    sig = trial_imu(study, rec, cal)  # checks the channels, on the optical clock; g and °/s in SI, volts as volts
     time, acc, gyr = sig.time, sig.accel_raw, sig.gyro_raw
     fs = sig.fs  # uniform: imu_files.uniform_rate checked it (C3D: the analog rate)
     au, gu = study.imu.accel_units, study.imu.gyro_units
     if (au in RAW_UNITS) != (gu in RAW_UNITS):
         raise StudyError(f"imu.accel_units is {au!r} and imu.gyro_units {gu!r}; raw outputs (volts, "
                          "counts) go through one calibration, so give both raw or neither")
-    if study.characterisation or study.calibration_file is not None:
-        f_S, omega_S = characterise_sensor(study).apply(acc, gyr)
+    if cal is not None:
+        f_S, omega_S = cal.apply(acc, gyr)
         how = ("characterisation set (notebook 01)" if study.calibration_file is None
                else f"calibration file {study.calibration_file.name} (characterisation.calibration)")
     elif au in RAW_UNITS:
@@ -144,7 +156,7 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
     if au == "V" or (study.imu.accel_rails is not None and study.imu.gyro_rails is not None):
         saturated = sensor.saturated_samples(acc, gyr, *sensor_specs(study.imu), fs)
     return ImuRates(rec.name, np.asarray(time, float), fs, np.asarray(omega_S, float),
-                    np.asarray(f_S, float), how, saturated)
+                    np.asarray(f_S, float), how, saturated, sig.clock, sig.clock_offset_s)
 
 
 # ---------------------------------------------------------------------- optical
@@ -270,25 +282,9 @@ def segment_orientation(study: Study, rec: Recording, cutoff_hz: float | None = 
     """
     kind = study.segment.kind
     if kind == "rigid_body":
+        from imubio.recordings import load_pose
 
-        opt = study.optical
-        if rec.pose is None:
-            raise StudyError(f"recording {rec.name!r} names no pose table, but segment.kind is "
-                             "'rigid_body'")
-        if rec.pose.suffix.lower() in (".h5", ".hdf5"):
-            if len(opt.quat_columns) != 1:
-                raise StudyError(f"{rec.pose} is HDF5: optical.quat_columns and position_columns "
-                                 "name one dataset each (e.g. [\"opt_quat\"] and [\"opt_pos\"])")
-            time, q, _ = read_pose_hdf5(rec.pose, opt.quat_columns[0], opt.position_columns[0],
-                                        opt.position_unit, scalar_last=opt.scalar_last,
-                                        rate_attribute=opt.rate_attribute or study.imu.rate_attribute)
-        else:
-            if len(opt.quat_columns) != 4:
-                raise StudyError(f"{rec.pose} is a CSV pose table: optical.quat_columns names its "
-                                 "four quaternion columns")
-            time, q, _ = read_pose_table(rec.pose, opt.layout, opt.quat_columns, opt.position_columns,
-                                         opt.position_unit, scalar_last=opt.scalar_last)
-        fs = uniform_rate(time, rec.pose, "pose table")
+        time, fs, q = load_pose(study, rec)
         fit_rms, how = None, "the rigid body's own frame (the pose table's quaternions)"
     else:
         time, fs, R_G_B, fit_rms, how = _marker_pose(study, rec)
@@ -524,7 +520,8 @@ class MotionStudyResult(ChainResult):
                          "R_B_S_split_halves_deg": a.split_half_deg, "gyro_bias_S_rad_s": a.bias_S,
                          "lowpass_cutoff_hz": self.cutoff_hz[name], "stages": stages,
                          **self.comparisons[name].figures(self.headline_stage),
-                         "saturated_samples": None if saturated is None else int(saturated.sum())}
+                         "saturated_samples": None if saturated is None else int(saturated.sum()),
+                         **clock_figures(self.imu[name])}
         return out
 
     def R_B_S_of(self, name: str) -> np.ndarray:

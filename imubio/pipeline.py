@@ -26,10 +26,11 @@ from scipy.spatial.transform import Rotation
 
 from imubio import alignment, characterisation, checks, kinematics, markers, motion, rotations, sensor, signals
 from imubio.c3d import Trial
+from imubio.clocks import trial_imu
 from imubio.comparison import EDGE_S, STAGE, TrialComparison, compare_trial, pooled_metrics  # noqa: F401 (04)
 from imubio.contract import ChainResult
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError, warnings_kept_on_failure
-from imubio.recordings import ImuSignals, common_rate, load_imu, load_markers, sensor_specs
+from imubio.recordings import ImuSignals, common_rate, load_markers, sensor_specs
 from imubio.rests import find_rests, stillest_window
 from imubio.study import Recording, Study
 from imubio.unit import (  # noqa: F401 (the notebooks' 01 steps)
@@ -136,7 +137,7 @@ def pose_measurements(study: Study, sensor_cal: characterisation.SensorCalibrati
     checks.segment_labels(study)
     f_S, up_B, clusters, frames = [], [], [], []
     for rec in study.poses:
-        imu = load_imu(study.imu, rec)
+        imu = trial_imu(study, rec, sensor_cal)
         trial = load_markers(rec)
         try:
             rests = find_rests(imu.accel_raw, imu.gyro_raw, imu.fs)
@@ -423,6 +424,8 @@ class ImuKinematics:
     f_sensor_B : ndarray, shape (N, 3) — specific force at the sensor, in B [m/s²]
     saturated : ndarray of bool, shape (N,) — a gyro or accelerometer channel at its rail
     excluded : ndarray of bool, shape (N,) — saturated samples and their filter guard band
+    clock : str — whose clock the IMU was on and, if its own, the offset and how it was found
+    clock_offset_s : float or None — IMU clock minus optical clock [s] (None: one clock)
     """
 
     name: str
@@ -432,6 +435,8 @@ class ImuKinematics:
     f_sensor_B: np.ndarray
     saturated: np.ndarray
     excluded: np.ndarray
+    clock: str = "optical"
+    clock_offset_s: float | None = None
 
     @property
     def omega_dot_B(self) -> np.ndarray:
@@ -477,7 +482,7 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: characterisat
     smeared across the trial, and kept out of the metrics with a guard band of
     :func:`saturation_guard_s`. ``ImuKinematics.f_at`` carries the force to the COM (eq. 6).
     """
-    imu = load_imu(study.imu, recording)
+    imu = trial_imu(study, recording, sensor_cal)
     checks.dead_channels(study.imu, recording.name, imu.accel_raw, imu.gyro_raw)
     accel_spec, gyro_spec = sensor_specs(study.imu)
     saturated = sensor.saturated_samples(imu.accel_raw, imu.gyro_raw, accel_spec, gyro_spec, imu.fs)
@@ -490,7 +495,8 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: characterisat
     R_B_S = segment_cal.R_B_S
     omega_B = signals.lowpass(omega_S @ R_B_S.T, imu.fs, cutoff_hz)
     f_sensor_B = signals.lowpass(f_S @ R_B_S.T, imu.fs, cutoff_hz)
-    return ImuKinematics(recording.name, imu.time, imu.fs, omega_B, f_sensor_B, saturated, excluded)
+    return ImuKinematics(recording.name, imu.time, imu.fs, omega_B, f_sensor_B, saturated, excluded,
+                         imu.clock, imu.clock_offset_s)
 
 
 def _paired(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[str, ImuKinematics]):
@@ -639,7 +645,7 @@ class StudyResult(ChainResult):
 
     def trial_figures(self) -> dict[str, dict]:
         """Per trial: ``TrialComparison.figures`` and the gyro's delay (the study's) [s]."""
-        return {name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s}
+        return {name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s, **motion.clock_figures(self.imu[name])}
                 for name, c in self.comparisons.items()}
 
     def R_B_S_of(self, name: str) -> np.ndarray:
@@ -651,7 +657,7 @@ class StudyResult(ChainResult):
 
     def imu_in_si(self, name: str) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
         rec = next(r for r in self.study.sit_to_stand if r.name == name)
-        raw = load_imu(self.study.imu, rec)
+        raw = trial_imu(self.study, rec, self.sensor_cal)
         f_S, omega_S = self.sensor_cal.apply(raw.accel_raw, raw.gyro_raw)
         return raw.time - self.delay_gyro_s, raw.fs, omega_S, f_S
 

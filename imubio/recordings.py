@@ -14,8 +14,17 @@ import numpy as np
 from imubio import sensor
 from imubio.c3d import Trial, read_c3d
 from imubio.errors import CSVError, StudyError
-from imubio.imu_files import TableLayout, read_imu_csv, read_imu_hdf5, require_finite, uniform_rate
+from imubio.imu_files import (
+    TableLayout,
+    read_imu_csv,
+    read_imu_hdf5,
+    read_pose_hdf5,
+    read_pose_table,
+    require_finite,
+    uniform_rate,
+)
 from imubio.study import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS, ImuSpec, Recording
+from imubio.vendor_files import read_vendor
 
 #: Relative difference below which two sample rates count as the same rate.
 RATE_TOLERANCE = 1e-4
@@ -39,6 +48,10 @@ class ImuSignals:
     fs: float
     accel_raw: np.ndarray
     gyro_raw: np.ndarray
+    #: whose clock ``time`` is on, and the IMU clock minus the optical one [s] when it was its own
+    #: (:func:`imubio.clocks.trial_imu` brings it onto the optical clock)
+    clock: str = "optical"
+    clock_offset_s: float | None = None
 
 
 def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
@@ -72,6 +85,16 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
         source = recording.hdf5
         values = np.hstack([arrays[name] for name in labels])
         rate = uniform_rate(time, source, "IMU")
+    elif imu.vendor:
+        if recording.imu is None:
+            raise StudyError(f"recording {recording.name!r} names no IMU file (imu = \"...\"), but "
+                             f"imu.source is {imu.source!r}")
+        rec = read_vendor(recording.imu, imu.source, device=imu.device, accel_channels=imu.accel_channels,
+                          gyro_channels=imu.gyro_channels, accel_units=imu.file_units[0],
+                          gyro_units=imu.file_units[1], rate_hz=imu.rate_hz)
+        time, rate, source = rec.time, rec.fs, recording.imu
+        values = np.hstack([rec.accel, rec.gyro])
+        labels = list(rec.columns)
     else:
         try:
             time, values = read_imu_csv(recording.csv, channels=labels, layout=imu.layout)
@@ -90,7 +113,8 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
     accel_to_si, gyro_to_si = ACCEL_UNITS[imu.accel_units], GYRO_UNITS[imu.gyro_units]
     accel = values[:, :3] * (accel_to_si or 1.0)
     gyro = values[:, 3:] * (gyro_to_si or 1.0)
-    return ImuSignals(recording.name, np.asarray(time, float), rate, accel, gyro)
+    clock = "optical" if imu.clock == "optical" else "own (not yet brought onto the optical clock)"
+    return ImuSignals(recording.name, np.asarray(time, float), rate, accel, gyro, clock)
 
 
 def join(parts: list[ImuSignals], what: str) -> ImuSignals:
@@ -168,6 +192,29 @@ def marker_scale(name: str, path, labels, points: np.ndarray) -> None:
     raise StudyError(f"{path}: the markers {shown} lie {spread:.3g} m apart (median) in {name!r}, where "
                      f"markers on a body lie centimetres to a metre apart: coordinates in millimetres read as "
                      f"metres? Check {fix}")
+
+
+def load_pose(study, rec: Recording) -> tuple[np.ndarray, float, np.ndarray]:
+    """``(time [s], rate [Hz], q_G_B (N, 4))`` of a rigid body from its pose table (CSV or HDF5),
+    as the study's ``[optical]`` describes it (``segment.kind = "rigid_body"``)."""
+    opt = study.optical
+    if rec.pose is None:
+        raise StudyError(f"recording {rec.name!r} names no pose table, but segment.kind is "
+                         "'rigid_body'")
+    if rec.pose.suffix.lower() in (".h5", ".hdf5"):
+        if len(opt.quat_columns) != 1:
+            raise StudyError(f"{rec.pose} is HDF5: optical.quat_columns and position_columns "
+                             "name one dataset each (e.g. [\"opt_quat\"] and [\"opt_pos\"])")
+        time, q, _ = read_pose_hdf5(rec.pose, opt.quat_columns[0], opt.position_columns[0],
+                                    opt.position_unit, scalar_last=opt.scalar_last,
+                                    rate_attribute=opt.rate_attribute or study.imu.rate_attribute)
+    else:
+        if len(opt.quat_columns) != 4:
+            raise StudyError(f"{rec.pose} is a CSV pose table: optical.quat_columns names its "
+                             "four quaternion columns")
+        time, q, _ = read_pose_table(rec.pose, opt.layout, opt.quat_columns, opt.position_columns,
+                                     opt.position_unit, scalar_last=opt.scalar_last)
+    return time, uniform_rate(time, rec.pose, "pose table"), q
 
 
 def load_markers(recording: Recording) -> Trial:

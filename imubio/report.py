@@ -51,6 +51,14 @@ def chain_result(study):
     return chain_result(study)
 
 
+def clocks(result) -> str:
+    """Which clock each trial's IMU was on: one line for a study on one clock, else a line a trial."""
+    own = {name: imu.clock for name, imu in result.imu.items() if imu.clock_offset_s is not None}
+    if not own:
+        return "IMU clock: the optical system's, in every trial (imu.clock = \"optical\")"
+    return "\n".join(f"IMU clock, {name}: {how}" for name, how in own.items())
+
+
 def fmt(value: float, unit: str = "", digits: int = DIGITS) -> str:
     """One number with its unit, at fixed significant digits.
 

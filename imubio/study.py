@@ -81,7 +81,8 @@ class Recording:
     ``c3d`` holds the markers (and, when ``imu.source = "c3d"``, the IMU as analog
     channels); ``trc`` (OpenSim's marker text) or ``markers_csv`` (a marker table laid
     out as ``marker_layout`` says, in ``marker_unit``) hold the markers instead; ``csv`` or
-    ``hdf5`` holds the IMU when the lab logs it apart; ``pose`` is a rigid-body pose table
+    ``hdf5`` holds the IMU when the lab logs it apart (``imu``: a vendor's file, ``imu.source``
+    naming the vendor); ``pose`` is a rigid-body pose table
     (``optical.source = "pose_table"``). ``name`` is unique within its set: the file's
     stem, or its path within the study when stems repeat.
     """
@@ -93,6 +94,7 @@ class Recording:
     pose: Path | None = None
     trc: Path | None = None
     markers_csv: Path | None = None
+    imu: Path | None = None
     marker_layout: TableLayout | None = None
     marker_unit: str = "mm"
 
@@ -183,6 +185,21 @@ class ImuSpec:
     #: whether the study named ``accel_model`` / ``gyro_model`` (else the paper's stand in, and
     #: for channels in SI units no rails are assumed: :func:`imubio.recordings.sensor_specs`)
     models_named: tuple[bool, bool] = (True, True)
+    #: a vendor's file (``source`` a key of :data:`imubio.vendor_files.VENDORS`): the sensor in a file of
+    #: several, the units its channels are in where the file does not say, and the rate where nothing gives it
+    device: str | None = None
+    file_units: tuple[str | None, str | None] = (None, None)
+    rate_hz: float | None = None
+    #: ``"optical"``: the IMU's times are the optical system's (C3D analogs, a shared trigger);
+    #: ``"own"``: its own clock, brought onto the optical one per trial (:mod:`imubio.clocks`)
+    clock: str = "optical"
+    #: the IMU clock minus the optical clock [s] when the study gives it (``imu.time_offset_s``)
+    time_offset_s: float | None = None
+
+    @property
+    def vendor(self) -> bool:
+        """Whether the IMU is a vendor's file (read by :mod:`imubio.vendor_files`)."""
+        return self.source not in ("c3d", "csv", "hdf5")
 
     @property
     def units(self) -> str:
@@ -607,7 +624,15 @@ def _optical(reader: _Reader, table: dict, kind: str) -> OpticalSpec:
 
 
 def _imu(reader: _Reader, table: dict) -> ImuSpec:
-    source = reader.choice(table, "imu.source", ("c3d", "csv", "hdf5"), "c3d")
+    from imubio.vendor_files import VENDORS
+
+    source = reader.choice(table, "imu.source", ("c3d", "csv", "hdf5", *VENDORS), "c3d")
+    if source in VENDORS:
+        return _vendor_imu(reader, table, VENDORS[source])
+    for key in ("device", "rate_hz"):
+        if key in table:
+            raise StudyError(f"{reader.where}: imu.{key} is for a vendor's file (imu.source one of "
+                             f"{', '.join(VENDORS)}), but imu.source is {source!r}")
     shorthand = reader.choice(table, "imu.units", ("V", "SI"), None)
     default_a = {"V": "V", "SI": "m/s^2", None: "V"}[shorthand]
     default_g = {"V": "V", "SI": "rad/s", None: "V"}[shorthand]
@@ -641,7 +666,60 @@ def _imu(reader: _Reader, table: dict) -> ImuSpec:
         accel_rails=reader.rails(table, "imu.accel_rails") or accel_rails,
         gyro_rails=reader.rails(table, "imu.gyro_rails") or gyro_rails,
         accel_counts_per_si=accel_scale, gyro_counts_per_si=gyro_scale,
-        sensor_id=reader.get(table, "imu.sensor_id", str, None))
+        sensor_id=reader.get(table, "imu.sensor_id", str, None),
+        **_clock(reader, table, source, "optical"))
+
+
+def _clock(reader: _Reader, table: dict, source: str, default: str) -> dict:
+    """``clock`` and ``time_offset_s``: whose clock the IMU's times are on."""
+    clock = reader.choice(table, "imu.clock", ("optical", "own"), default)
+    offset = table.get("time_offset_s")
+    if offset is not None and (not _is_number(offset) or not np.isfinite(offset)):
+        raise StudyError(f"{reader.where}: imu.time_offset_s is {offset!r}; expected the IMU clock minus "
+                         "the optical clock in seconds (a number, may be negative)")
+    if source == "c3d" and clock == "own":
+        raise StudyError(f"{reader.where}: imu.clock = \"own\", but the IMU is in the C3D file's analog "
+                         "channels, which share the markers' clock; leave imu.clock out")
+    if offset is not None and "clock" in table and clock == "optical":
+        raise StudyError(f"{reader.where}: imu.time_offset_s is given with imu.clock = \"optical\"; an "
+                         "offset means the IMU has its own clock: leave imu.clock out or set it to \"own\"")
+    return {"clock": "own" if offset is not None else clock,
+            "time_offset_s": None if offset is None else float(offset)}
+
+
+def _vendor_imu(reader: _Reader, table: dict, vendor) -> ImuSpec:
+    """``[imu]`` for a vendor's file: the layout, channels and units are the vendor's unless given."""
+    for key in ("layout", "csv_time_column", "rate_attribute", "units") + tuple(
+            k for k in table if k.endswith(("_counts_per_g", "_counts_per_dps", "_bits", "_range_g", "_range_dps"))):
+        if key in table:
+            raise StudyError(f"{reader.where}: imu.{key} does not apply to imu.source = {vendor.name!r}: "
+                             f"imubio knows the layout of a {vendor.label} and reads it in SI; for a file "
+                             "laid out otherwise use source = \"csv\" with an [imu.layout]")
+    accel_units = reader.choice(table, "imu.accel_units", ("m/s^2", "g"), None)
+    gyro_units = reader.choice(table, "imu.gyro_units", ("rad/s", "deg/s"), None)
+    names = {}
+    for what, default in (("accel", vendor.accel), ("gyro", vendor.gyro)):
+        names[what] = (reader.names(table, f"imu.{what}_channels", 3, "three column names, x, y, z")
+                       if f"{what}_channels" in table and vendor.kind != "hdf5" else default)
+        if vendor.kind == "hdf5" and f"{what}_channels" in table:
+            raise StudyError(f"{reader.where}: imu.{what}_channels does not apply to an APDM file (its datasets "
+                             "are /Sensors/<id>/Accelerometer and Gyroscope); pick the sensor with imu.device")
+    rate = table.get("rate_hz")
+    return ImuSpec(
+        source=vendor.name, accel_channels=names["accel"], gyro_channels=names["gyro"],
+        accel_model=reader.get(table, "imu.accel_model", str, "ADXL203"),
+        gyro_model=reader.get(table, "imu.gyro_model", str, "ADXRS150"),
+        models_named=("accel_model" in table, "gyro_model" in table),
+        accel_units="m/s^2", gyro_units="rad/s",
+        lever_arm_B=reader.numbers(table, "imu.lever_arm_B", 3,
+                                   "three numbers in metres (sensor → segment COM, in B)"),
+        accel_rails=reader.rails(table, "imu.accel_rails"),
+        gyro_rails=reader.rails(table, "imu.gyro_rails"),
+        sensor_id=reader.get(table, "imu.sensor_id", str, None),
+        device=reader.get(table, "imu.device", str, None),
+        file_units=(accel_units, gyro_units),
+        rate_hz=None if rate is None else reader.positive(table, "imu.rate_hz", 1.0),
+        **_clock(reader, table, vendor.name, "own"))
 
 
 def _counts_scale(reader: _Reader, table: dict, what: str, units: str, per: str, si_per: float
@@ -829,6 +907,7 @@ class _Reader:
         (``day1_sts``); a file listed twice is refused.
         """
         files = self.get(table, f"{key}.files", list)
+        imu_source = imu_source if imu_source in ("c3d", "csv", "hdf5") else "imu"  # a vendor's file: imu = ...
         marker_layout = optical.layout if optical is not None and optical.source == "c3d" else None
         marker_unit = optical.position_unit if optical is not None else "mm"
         if not files:
@@ -838,6 +917,7 @@ class _Reader:
             if isinstance(entry, str):
                 suffix = Path(entry).suffix.lower()
                 kind = {".c3d": "c3d", ".trc": "trc", ".h5": "hdf5", ".hdf5": "hdf5"}.get(suffix, "csv")
+                kind = "imu" if imu_source == "imu" and kind in ("csv", "hdf5") else kind
                 entry = {kind: entry}
             if not isinstance(entry, dict) or not entry or not set(entry) <= set(_RECORDING_KEYS):
                 raise StudyError(f"{self.where}: {key}.files has {entry!r}; each entry is a file name "
@@ -879,7 +959,8 @@ class _Reader:
                     name = rel.replace(os.sep, "_").replace("..", "up")
             out.append(Recording(name=str(name), c3d=paths.get("c3d"), csv=paths.get("csv"),
                                  hdf5=paths.get("hdf5"), pose=paths.get("pose"), trc=paths.get("trc"),
-                                 markers_csv=paths.get("markers_csv"), marker_layout=marker_layout,
+                                 markers_csv=paths.get("markers_csv"), imu=paths.get("imu"),
+                                 marker_layout=marker_layout,
                                  marker_unit=marker_unit))
         names = [r.name for r in out]
         twice = sorted({n for n in names if names.count(n) > 1})

@@ -87,7 +87,15 @@ SCHEMA: dict[str, dict[str, str]] = {
     },
     "optical.layout": _LAYOUT,
     "imu": {
-        "source": "`\"c3d\"` (analog channels, default), `\"csv\"` or `\"hdf5\"`: where the IMU is",
+        "source": "`\"c3d\"` (analog channels, default), `\"csv\"` or `\"hdf5\"`: where the IMU is; or a "
+                  "vendor's file: `\"xsens_mt\"`, `\"xsens_dot\"`, `\"apdm\"`, `\"delsys\"`, `\"shimmer\"` "
+                  "(docs/vendor_files.md)",
+        "device": "a vendor's file of several sensors: the one this is (APDM's id or label, a text in its "
+                  "columns' names)",
+        "rate_hz": "a vendor's file: the output rate [Hz], where neither its header nor its clock gives it",
+        "clock": "`\"optical\"` (the IMU's times are the optical system's; default but for vendors' files) or "
+                 "`\"own\"` (found per trial by cross-correlating |ω|: docs/vendor_files.md)",
+        "time_offset_s": "the IMU clock minus the optical clock [s], when known (instead of finding it)",
         "units": "`\"V\"` or `\"SI\"` for both sensors (or give `accel_units` and `gyro_units`)",
         "accel_units": "`\"V\"`, `\"counts\"`, `\"m/s^2\"` or `\"g\"`",
         "gyro_units": "`\"V\"`, `\"counts\"`, `\"rad/s\"` or `\"deg/s\"`",
@@ -145,6 +153,7 @@ RECORDING: dict[str, str] = {
     "markers_csv": "a marker table (CSV), laid out as `[optical.layout]` says, in `optical.position_unit`",
     "csv": "the IMU as a CSV file (`imu.source = \"csv\"`)",
     "hdf5": "the IMU as an HDF5 file (`imu.source = \"hdf5\"`)",
+    "imu": "the IMU as a vendor's file (`imu.source` naming the vendor: docs/vendor_files.md)",
     "pose": "a rigid-body pose table (`optical.source = \"pose_table\"`)",
     "name": "the trial's name (default the file's stem)",
 }

@@ -25,11 +25,22 @@ def _movella_dot(path: Path, rows: int = 200) -> Path:
     return path
 
 
-def test_inspect_a_vendor_table_names_its_preamble_clock_and_rate(tmp_path):
+def test_inspect_a_vendor_table_names_its_layout_clock_rate_and_the_imu_lines(tmp_path):
     text = inspect_any(_movella_dot(tmp_path / "dot.csv"))
+    assert 'Kind: Movella DOT export (.csv) (imu.source = "xsens_dot")' in text
+    # 16667 µs steps: 1e6 / 16667 Hz
+    assert "Clock: SampleTimeFine (1 µs ticks, unwrapped); 200 samples at 59.9988 Hz" in text
+    assert "Channels read: Acc_X, Acc_Y, Acc_Z, Gyr_X, Gyr_Y, Gyr_Z" in text
+    assert '  [imu]\n  source = "xsens_dot"\n' in text and 'imu = "dot.csv"' in text
+
+
+def test_inspect_a_table_of_no_vendor_names_its_preamble_clock_and_rate(tmp_path):
+    path = _movella_dot(tmp_path / "logger.csv")
+    path.write_text(path.read_text().replace("PacketCounter,SampleTimeFine", "count,t_us"))
+    text = inspect_any(path)
     assert "Delimiter: ',' (from its sep= line)" in text and "Preamble (4 line(s)" in text
     assert "DeviceTag:,D422CD0045AB" in text
-    assert "Time column: 'SampleTimeFine', steps of 16667 us → 59.9988 Hz" in text
+    assert "Time column: 't_us', steps of 16667 us → 59.9988 Hz" in text
     assert 'time_unit = "us"' in text and "skip_rows = 3" in text
 
 

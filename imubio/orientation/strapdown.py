@@ -281,15 +281,15 @@ def outlook_trial(result, name: str, *, method: str = "vqf", gravity: str = "res
     method, gravity : str
         The orientation filter, and the gravity model of :func:`strapdown_position`.
     """
+    from imubio.clocks import trial_imu
     from imubio.comparison import EDGE_S
-    from imubio.recordings import load_imu
     from imubio.rests import find_rests
 
     recs = {r.name: r for r in result.study.sit_to_stand}
     if name not in recs:
         raise StudyError(f"no sit-to-stand trial {name!r} in the study; it has {sorted(recs)}")
     seg, mk = result.segment_cal, result.markers[name]
-    raw = load_imu(result.study.imu, recs[name])
+    raw = trial_imu(result.study, recs[name], result.sensor_cal)
     f_S, omega_S = result.sensor_cal.apply(raw.accel_raw, raw.gyro_raw)
     if method == "vqf":
         q = orientation_vqf(omega_S, f_S, raw.fs)

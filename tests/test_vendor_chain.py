@@ -1,0 +1,160 @@
+"""A study whose IMU is in a vendor's files, on the IMU's own clock, gives what the same
+samples give on the optical clock (docs/vendor_files.md): R_B_S, the lag and |ω|'s RMSE."""
+
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.spatial.transform import Rotation
+
+from imubio import pipeline
+from imubio.errors import ImubioWarning
+from imubio.recordings import sensor_specs
+from imubio.study import load_study
+from tests import vendor_layouts
+from tests._small_study import small_study
+
+#: IMU clock minus optical clock per trial [s]: epoch clocks (a counter keeps them modulo its period)
+SHIFTS = {"sts_natural_1": 1_764_000_123.4567, "sts_fast_1": 1_764_000_388.875}
+
+
+def _si(table: pd.DataFrame, study) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """time, accel, gyro in SI from the twin's volts, by the datasheet's nominal model."""
+    a_spec, g_spec = sensor_specs(study.imu)
+    a = (table[list(study.imu.accel_channels)].to_numpy() - a_spec.nominal_zero) / a_spec.nominal_sensitivity
+    g = (table[list(study.imu.gyro_channels)].to_numpy() - g_spec.nominal_zero) / g_spec.nominal_sensitivity
+    return table["time_s"].to_numpy(), a, g
+
+
+def _studies(folder, vendor):
+    """The twin as a CSV study in SI on the optical clock, and as ``vendor``'s files on their own."""
+    lab = small_study(folder, foreign=True)
+    volts = load_study(lab)
+    text = lab.read_text(encoding="utf-8")
+    fs, t_start = None, {}
+    for csv in sorted(folder.glob("*.csv")):
+        if csv.name == "characterisation_imu.csv":
+            continue
+        t, a, g = _si(pd.read_csv(csv), volts)
+        fs = 1 / np.median(np.diff(t))
+        pd.DataFrame({"time_s": t, **{f"a{k}": a[:, k] for k in range(3)},
+                      **{f"g{k}": g[:, k] for k in range(3)}}).to_csv(folder / f"si_{csv.name}", index=False)
+        stem = csv.stem.removesuffix("_imu")
+        t_start[stem] = t[0]
+        shift = SHIFTS.get(stem, 500.0 + 17 * len(stem))  # a pose: still, its starts aligned
+        vendor_layouts.write(vendor, folder / f"{vendor}_{csv.stem}{vendor_layouts.SUFFIX[vendor]}",
+                             t + shift, a, g, fs)
+    head, rest = text.split("[characterisation]")
+    imu_block = head[head.index("[imu]"):]
+    ref = head.replace(imu_block, '[imu]\nsource = "csv"\nunits = "SI"\naccel_channels = ["a0", "a1", "a2"]\n'
+                                  'gyro_channels = ["g0", "g1", "g2"]\nlever_arm_B = [0.047, -0.058, 0.003]\n\n')
+    ref_text = ref + "[characterisation]" + rest.replace('csv = "', 'csv = "si_')
+    (folder / "ref.toml").write_text(ref_text, encoding="utf-8")
+    device = '\ndevice = "Right Thigh"' if vendor == "apdm" else ""
+    ven = head.replace(imu_block, f'[imu]\nsource = "{vendor}"{device}\nlever_arm_B = [0.047, -0.058, 0.003]\n\n')
+    suffix = vendor_layouts.SUFFIX[vendor]
+    import re
+
+    body = re.sub(r'csv = "([^"]+)\.csv"', lambda m: f'imu = "{vendor}_{m.group(1)}{suffix}"', rest)
+    (folder / "vendor.toml").write_text(ven + "[characterisation]" + body, encoding="utf-8")
+    return load_study(folder / "ref.toml"), load_study(folder / "vendor.toml"), t_start
+
+
+def _run(study):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ImubioWarning)
+        return pipeline.run(study)
+
+
+def _assert_same(ref, ven, vendor, t_start):
+    angle = np.degrees(Rotation.from_matrix(ref.segment_cal.R_B_S @ ven.segment_cal.R_B_S.T).magnitude())
+    assert angle < 0.01, angle
+    for name, shift in SHIFTS.items():
+        ik = ven.imu[name]
+        assert ik.clock.startswith("own clock, offset") and "found from |ω|" in ik.clock
+        # the IMU's whole lag behind the markers: its clock's offset plus the delay left (a clock
+        # that wraps keeps the shift only modulo its period; Delsys' starts at the file's start)
+        wrap = vendor_layouts.WRAP_S[vendor]
+        shift = -t_start[name] if vendor == "delsys" else shift
+        total = ik.clock_offset_s - shift + ven.delay_gyro_s
+        if wrap:
+            total = (total + wrap / 2) % wrap - wrap / 2
+        assert abs(total - ref.delay_gyro_s) < 0.5e-3, (name, total, ref.delay_gyro_s)
+    m_ref, m_ven = ref.metrics().set_index(["trial", "quantity", "axis"]), ven.metrics().set_index(
+        ["trial", "quantity", "axis"])
+    w = [i for i in m_ref.index if i[1] == "omega" and i[2] == "norm"] or [i for i in m_ref.index if i[1] == "omega"]
+    diff = (m_ref.loc[w, "rmse"] - m_ven.loc[w, "rmse"]).abs()
+    assert (np.degrees(diff) < 0.01).all(), diff
+
+
+@pytest.mark.parametrize("vendor", ["xsens_dot"])
+def test_vendor_files_on_their_own_clock_give_what_the_optical_clock_gives(tmp_path, vendor):
+    ref, ven, t_start = _studies(tmp_path, vendor)
+    _assert_same(_run(ref), _run(ven), vendor, t_start)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vendor", ["xsens_mt", "apdm", "delsys", "shimmer"])
+def test_every_vendor_layout_gives_what_the_optical_clock_gives(tmp_path, vendor):
+    ref, ven, t_start = _studies(tmp_path, vendor)
+    _assert_same(_run(ref), _run(ven), vendor, t_start)
+
+
+def test_a_given_offset_is_used_and_files_of_two_recordings_are_refused(tmp_path):
+    from imubio.clocks import trial_imu
+    from imubio.errors import DegenerateInputError
+    from imubio.study import load_study as load
+
+    _, ven, _ = _studies(tmp_path, "xsens_dot")
+    text = (tmp_path / "vendor.toml").read_text(encoding="utf-8")
+    (tmp_path / "given.toml").write_text(text.replace('source = "xsens_dot"', 'source = "xsens_dot"\n'
+                                                      'time_offset_s = 1220.5'), encoding="utf-8")
+    given = load(tmp_path / "given.toml")
+    rec = given.sit_to_stand[0]
+    assert trial_imu(given, rec).clock_offset_s == 1220.5
+    assert "imu.time_offset_s" in trial_imu(given, rec).clock
+    # the natural rise's IMU beside the fast rise's markers
+    natural, fast = 'c3d = "sts_natural_1.c3d"', 'c3d = "sts_fast_1.c3d"'
+    swapped = text.replace(natural, "NATURAL").replace(fast, natural).replace("NATURAL", fast)
+    (tmp_path / "mixed.toml").write_text(swapped, encoding="utf-8")
+    mixed = load(tmp_path / "mixed.toml")
+    # (two rises correlate as well as one, r = 0.86 here; their speeds, 121 and 260 °/s, do not)
+    with pytest.raises(DegenerateInputError, match="gyro turns at up to .* of two recordings"):
+        trial_imu(mixed, mixed.sit_to_stand[0])
+
+
+def test_check_reads_every_recording_and_names_each_problem(tmp_path, capsys):
+    from imubio.__main__ import _main
+
+    _studies(tmp_path, "shimmer")
+    assert _main(["check", str(tmp_path / "vendor.toml")]) == 0
+    out = capsys.readouterr().out
+    assert "own clock, offset" in out and "no problem found" in out
+    bad = tmp_path / "bad.toml"
+    bad.write_text((tmp_path / "vendor.toml").read_text(encoding="utf-8").replace(
+        'cluster = ["LTHA"', 'cluster = ["LTHX"'), encoding="utf-8")
+    assert _main(["check", str(bad)]) == 2
+    out = capsys.readouterr().out
+    assert "PROBLEM" in out and "LTHX" in out
+
+
+@pytest.mark.parametrize("lines, message", [
+    ('source = "xsens_dot"\n[imu.layout]\nskip_rows = 8', "does not apply to imu.source = 'xsens_dot'"),
+    ('source = "csv"\ndevice = "x"\naccel_channels = ["a", "b", "c"]\ngyro_channels = ["d", "e", "f"]',
+     "imu.device is for a vendor's file"),
+    ('source = "c3d"\nclock = "own"\naccel_channels = ["a", "b", "c"]\ngyro_channels = ["d", "e", "f"]',
+     "share the markers' clock"),
+    ('source = "xsens_dot"\ntime_offset_s = "12 s"', "expected the IMU clock minus the optical clock"),
+    ('source = "xsens_dot"\nclock = "optical"\ntime_offset_s = 3.0', "an offset means the IMU has its own clock"),
+    ('source = "xsense_dot"', "did you mean"),
+])
+def test_vendor_keys_that_do_not_fit_are_refused(tmp_path, lines, message):
+    from imubio.errors import StudyError
+
+    (tmp_path / "imu.csv").write_text("x\n1\n")
+    (tmp_path / "s.toml").write_text(f'[segment]\nname = "t"\nside = "right"\ncluster = ["A", "B", "C"]\n'
+                                     f'proximal = "P"\nlateral_distal = "L"\nmedial_distal = "M"\n[imu]\n{lines}\n'
+                                     '[characterisation]\nfiles = [{ imu = "imu.csv" }]\n', encoding="utf-8")
+    with pytest.raises(StudyError, match=message):
+        load_study(tmp_path / "s.toml")
