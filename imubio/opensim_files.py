@@ -13,6 +13,11 @@ segment frame B in O as a unit quaternion, scalar first ``(w, x, y, z)``, Hamilt
   (``DataRate``, ``DataType=Quaternion``, ``version=3``, ``OpenSimVersion``) up to
   ``endheader``, then a tab-separated table with a ``time`` column [s] and one column per
   sensor named ``<body>_imu``, each cell ``w,x,y,z``.
+- A **motion file** (:func:`write_mot`): scalar columns (joint angles in degrees,
+  ``inDegrees=yes``) in the ``.mot`` layout OpenSim's ``TimeSeriesTable`` reads.
+- **OpenSense setup files** (:func:`write_imu_placer_setup`, :func:`write_imu_ik_setup`):
+  the ``IMUPlacer`` and ``IMUInverseKinematicsTool`` XML that the GUI, ``opensense`` and
+  ``osim.IMUPlacer(path)`` load, paths relative to the setup file's folder.
 - An **IK result** (``.mot``, and the ``_orientationErrors.sto`` beside it) is read by
   :func:`read_opensim_table` into a pandas table, time as its index; ``inDegrees=yes``
   is kept in ``table.attrs``.
@@ -31,7 +36,7 @@ import numpy as np
 from imubio.errors import TableError
 
 __all__ = ["opensim_from_lab", "write_orientations_sto", "read_orientations_sto", "read_opensim_table",
-           "format_rotation"]
+           "format_rotation", "write_mot", "write_imu_placer_setup", "write_imu_ik_setup"]
 
 
 def opensim_from_lab(up_G: Sequence[float]) -> np.ndarray:
@@ -259,3 +264,137 @@ def read_opensim_table(path: str | os.PathLike):
     table.attrs["header"] = meta
     table.attrs["source"] = str(path)
     return table
+
+
+def write_mot(path: str | os.PathLike, time: Sequence[float], columns: Mapping[str, np.ndarray], *,
+              in_degrees: bool = True, header: Mapping[str, str] | None = None, digits: int = 3) -> Path:
+    """Write scalar columns (joint angles) as an OpenSim motion file (``.mot``).
+
+    Parameters
+    ----------
+    path : str or path-like
+        Destination; an existing file is an error.
+    time : array_like, shape (N,)
+        Sample times [s], strictly increasing.
+    columns : mapping of str → ndarray, shape (N,)
+        One column per coordinate; NaN is written ``nan`` (OpenSim reads it as NaN).
+    in_degrees : bool, default True
+        ``inDegrees=yes``: rotational columns in degrees.
+    header : mapping of str → str, optional
+        More ``key=value`` header lines (units, provenance).
+    digits : int
+        Decimals written (3: 1e-3°, far below any joint angle's noise).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    TableError
+        The file exists, a column has the wrong length or a bad name, or the times do not increase.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     p = write_mot(Path(tmp) / "knee.mot", [0.0, 0.01], {"knee_flexion_imu": np.array([90.0, np.nan])})
+    ...     table = read_opensim_table(p)
+    >>> table.attrs["in_degrees"], table["knee_flexion_imu"].tolist()[0]
+    (True, 90.0)
+    """
+    path = Path(path)
+    if path.exists():
+        raise TableError(f"{path}: exists; refusing to overwrite it (write elsewhere)")
+    t = np.asarray(time, float)
+    if t.ndim != 1 or t.size == 0 or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
+        raise TableError(f"{path}: time must be finite and strictly increasing, shape (N,)")
+    cells = []
+    for name, values in columns.items():
+        values = np.asarray(values, float)
+        if not name or any(ch.isspace() for ch in name):
+            raise TableError(f"{path}: column name {name!r} is empty or holds white space")
+        if values.shape != t.shape:
+            raise TableError(f"{path}: column {name!r} has shape {values.shape}; expected {t.shape}")
+        text = np.char.mod(f"%.{digits}f", values)
+        text[~np.isfinite(values)] = "nan"
+        cells.append(text.tolist())
+    lines = [path.stem, "version=1", f"nRows={t.size}", f"nColumns={len(columns) + 1}",
+             f"inDegrees={'yes' if in_degrees else 'no'}"]
+    for key, value in (header or {}).items():
+        if "=" in key or "\n" in str(value) or not key.strip():
+            raise TableError(f"{path}: header line {key!r}={value!r} cannot be written as key=value")
+        lines.append(f"{key}={value}")
+    lines += ["endheader", "\t".join(["time", *columns])]
+    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _xml_text(value) -> str:
+    from xml.sax.saxutils import escape
+
+    return escape(str(value))
+
+
+def _vec3(values: Sequence[float]) -> str:
+    return " ".join(f"{float(v):.12g}" for v in values)
+
+
+def _write_setup(path: Path, tool: str, elements: list[tuple[str, str, str]]) -> Path:
+    """An OpenSim setup document: ``<tool>`` holding each (tag, text, comment) in order."""
+    if path.exists():
+        raise TableError(f"{path}: exists; refusing to overwrite it (write elsewhere)")
+    lines = ['<?xml version="1.0" encoding="UTF-8" ?>', '<OpenSimDocument Version="40600">', f"\t<{tool}>"]
+    for tag, text, comment in elements:
+        lines += [f"\t\t<!--{_xml_text(comment)}-->", f"\t\t<{tag}>{_xml_text(text)}</{tag}>"]
+    lines += [f"\t</{tool}>", "</OpenSimDocument>"]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def write_imu_placer_setup(path: str | os.PathLike, *, model_file: str, calibration_file: str,
+                           sensor_to_opensim_rad: Sequence[float], output_model_file: str) -> Path:
+    """Write an ``IMUPlacer`` setup (OpenSim 4.6), file names relative to its folder.
+
+    Parameters
+    ----------
+    sensor_to_opensim_rad : array_like, shape (3,)
+        OpenSense's ``sensor_to_opensim_rotations``: space-fixed X, Y, Z angles [rad] of the
+        rotation OpenSense applies to every orientation of the file (``R · q``) before use.
+
+    No ``base_imu_label`` is written: OpenSense's heading correction is applied by the placer
+    only, never by IK (OpenSim 4.6), so any heading is carried by ``sensor_to_opensim_rad``
+    in both setups instead.
+    """
+    return _write_setup(Path(path), "IMUPlacer", [
+        ("model_file", model_file, "the model whose default pose is the calibration pose"),
+        ("sensor_to_opensim_rotations", _vec3(sensor_to_opensim_rad),
+         "space-fixed XYZ angles [rad] from the files' ground to OpenSim's: the heading turn (imubio)"),
+        ("orientation_file_for_calibration", calibration_file, "the calibration pose, one row"),
+        ("output_model_file", output_model_file, "the model with its IMUs placed"),
+    ])
+
+
+def write_imu_ik_setup(path: str | os.PathLike, *, model_file: str, orientations_file: str,
+                       sensor_to_opensim_rad: Sequence[float], time_range_s: tuple[float, float],
+                       results_directory: str, accuracy: float = 1e-5) -> Path:
+    """Write an ``IMUInverseKinematicsTool`` setup (OpenSim 4.6), file names relative to its folder.
+
+    Parameters
+    ----------
+    sensor_to_opensim_rad : array_like, shape (3,)
+        As :func:`write_imu_placer_setup`'s; the same turn the placer used for the
+        calibration pose, so calibration and trial are in one ground.
+    time_range_s : (float, float)
+        The times solved [s].
+    """
+    return _write_setup(Path(path), "IMUInverseKinematicsTool", [
+        ("results_directory", results_directory, "where IK writes its .mot and orientation errors"),
+        ("model_file", model_file, "the model the placer wrote (IMUs placed)"),
+        ("accuracy", f"{accuracy:g}", "the solver's accuracy"),
+        ("time_range", _vec3(time_range_s), "the times solved [s]"),
+        ("sensor_to_opensim_rotations", _vec3(sensor_to_opensim_rad),
+         "space-fixed XYZ angles [rad] from the files' ground to OpenSim's: the heading turn (imubio)"),
+        ("orientations_file", orientations_file, "the sensors' orientations, quaternions"),
+    ])
