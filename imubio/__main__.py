@@ -3,7 +3,8 @@
 ``reproduce`` runs the suite's notebooks in place on ``data/`` (``make reproduce``);
 ``run STUDY.toml --out DIR`` runs them on a study into DIR and leaves the repository
 untouched; ``cohort STUDIES... --out DIR`` runs many studies and tabulates them;
-``export STUDY.toml --out DIR --to opensim`` writes the trials for OpenSim (TRC, .sto);
+``export STUDY.toml --out DIR --to opensim`` writes the trials for OpenSim (TRC, .sto; a session
+ of several sensors into one OpenSense folder with its setup files);
 ``init DIR`` writes the suite (notebooks, the twin's data) into a folder of your own;
 ``compare A B`` says whether two results.json agree within each quantity's tolerance.
 ``imubio`` and ``python -m imubio`` are the same command.
@@ -121,12 +122,20 @@ def _main(argv: list[str] | None = None) -> int:
                          description="Write per trial the markers as TRC (mm, OpenSim's y-up ground) and the "
                                      "segment orientations as OpenSense orientation files, from the IMU alone "
                                      "and from the markers (docs/opensim.md). DIR must be new, empty or an "
-                                     "earlier export; the study's files are never written.")
+                                     "earlier export; the study's files are never written. A study listing several "
+                                     "[[sensors]] goes into one OpenSense folder (every sensor a column, "
+                                     "headings agreed, IMUPlacer and IK setup files, the joints as .mot).")
     exp.add_argument("study", help="the study TOML file")
     exp.add_argument("--out", required=True, help="output folder (new, empty, or an earlier export's)")
     exp.add_argument("--to", choices=("opensim",), default="opensim", help="the target (default opensim)")
     exp.add_argument("--sensor", default=None, metavar="NAME",
-                     help="for a study listing several [[sensors]]: whose segment to export (one a folder)")
+                     help="for a study listing several [[sensors]]: export this sensor's segment alone (by "
+                          "default the whole session goes into one OpenSense folder)")
+    exp.add_argument("--heading", choices=("markers", "base"), default=None,
+                     help="a session's headings: each IMU's from its markers (default when the markers give "
+                          "every segment), or matched through the joints from the base sensor (no markers)")
+    exp.add_argument("--heading-base", default=None, metavar="SENSOR",
+                     help="the sensor whose forward direction becomes OpenSim's x (default: the most proximal)")
     exp.add_argument("--quiet", action="store_true", help="no progress output")
 
     ini = sub.add_parser("init", help="write the suite (notebooks, the twin's data) into a folder of your own",
@@ -209,9 +218,21 @@ def _main(argv: list[str] | None = None) -> int:
             _say_warnings(Path(out))
         elif args.command == "export":
             from imubio.opensim_export import export_opensim
-            from imubio.study import load_study
+            from imubio.opensense_session import export_session
+            from imubio.session import load_session
+            from imubio.study import SENSOR_ENV, load_study
 
-            written = export_opensim(load_study(args.study, sensor=args.sensor), args.out, progress=not args.quiet)
+            session = load_session(args.study)
+            one = args.sensor is not None or bool(os.environ.get(SENSOR_ENV)) or not session.listed
+            if one and (args.heading or args.heading_base):
+                parser.error("--heading and --heading-base go with a session's export (no --sensor, "
+                             f"no {SENSOR_ENV}); one sensor's export keeps its filter's heading")
+            if one:
+                written = export_opensim(load_study(args.study, sensor=args.sensor), args.out,
+                                         progress=not args.quiet)
+            else:
+                written = export_session(session, args.out, heading=args.heading, base=args.heading_base,
+                                         progress=not args.quiet)
             if not args.quiet:
                 print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
         elif args.command == "cohort":

@@ -232,20 +232,23 @@ def test_run_on_the_knee_session_writes_each_sensor_and_the_joint_report(tmp_pat
     assert "notebook_warnings" in doc["sensors"]["shank"]
 
 
-def test_export_takes_one_sensor_of_a_session_and_says_so_when_none_is_named(tmp_path):
+def test_export_takes_one_sensor_of_a_session_or_the_whole_session(tmp_path):
     import subprocess
     import sys
 
     cmd = [sys.executable, "-m", "imubio", "export", str(KNEE / "study_knee.toml"), "--quiet"]
-    proc = subprocess.run(cmd + ["--out", str(tmp_path / "none")], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert "lists the sensors thigh, shank" in proc.stderr and "--sensor NAME" in proc.stderr
     proc = subprocess.run(cmd + ["--out", str(tmp_path / "shank"), "--sensor", "shank"], capture_output=True,
                           text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     manifest = json.loads((tmp_path / "shank" / "opensim_export.json").read_text())
     assert manifest["columns"] == ["tibia_r_imu"]
     assert (tmp_path / "shank" / "sts_natural_1_orientations.sto").is_file()
+    # without --sensor: the whole session in one OpenSense folder
+    proc = subprocess.run(cmd + ["--out", str(tmp_path / "session")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    manifest = json.loads((tmp_path / "session" / "opensim_export.json").read_text())
+    assert manifest["columns"] == {"thigh": "femur_r_imu", "shank": "tibia_r_imu"}
+    assert (tmp_path / "session" / "imuPlacer_setup.xml").is_file()
 
 
 def test_joint_report_refuses_a_session_without_joints(tmp_path):
@@ -264,23 +267,27 @@ def test_joint_report_refuses_a_session_without_joints(tmp_path):
         compare_session(load_session(KNEE / "study.toml"), {})
 
 
-def test_export_of_a_session_names_its_sensors_and_takes_one(tmp_path, monkeypatch, capsys):
-    """``imubio export`` on a session of several sensors: refused naming them and --sensor
-    without one; with --sensor, that sensor's study is exported."""
-    from imubio import opensim_export
+def test_export_of_a_session_writes_the_session_or_takes_one_sensor(tmp_path, monkeypatch, capsys):
+    """``imubio export`` on a session of several sensors: the whole session without --sensor (its
+    heading options passed on); with --sensor, that sensor's study alone."""
+    from imubio import opensense_session, opensim_export
     from imubio.__main__ import main
 
     path = _session_file(tmp_path)
     monkeypatch.delenv(SENSOR_ENV, raising=False)
-    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet"]) == 2
-    err = capsys.readouterr().err
-    assert "lists the sensors thigh, shank; say whose study to read" in err and "--sensor NAME for imubio export" in err
+    sessions = []
+    monkeypatch.setattr(opensense_session, "export_session", lambda session, out, **kw: sessions.append(kw) or [])
+    assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--heading", "base",
+                 "--heading-base", "shank"]) == 0
+    assert sessions == [{"heading": "base", "base": "shank", "progress": False}]
     seen = []
     monkeypatch.setattr(opensim_export, "export_opensim", lambda study, out, **kw: seen.append(study) or [])
     assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shank"]) == 0
     assert seen[0].segment.kind == "shank"
     assert main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shnak"]) == 2
     assert "no sensor 'shnak'; it lists thigh, shank; did you mean 'shank'" in capsys.readouterr().err
+    with pytest.raises(SystemExit):        # a heading belongs to a session's export, not one sensor's
+        main(["export", str(path), "--out", str(tmp_path / "exp"), "--quiet", "--sensor", "shank", "--heading", "base"])
 
 
 def test_session_run_without_joints_still_writes_each_sensors_report(tmp_path, monkeypatch):
