@@ -217,8 +217,8 @@ def _main(argv: list[str] | None = None) -> int:
                 print(f"imubio run: wrote {out}", file=sys.stderr)
             _say_warnings(Path(out))
         elif args.command == "export":
-            from imubio.opensim_export import export_opensim
             from imubio.opensense_session import export_session
+            from imubio.opensim_export import export_opensim
             from imubio.session import load_session
             from imubio.study import SENSOR_ENV, load_study
 
