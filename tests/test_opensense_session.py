@@ -52,9 +52,9 @@ class _FacingTurned:
     same IMU data, the lab's x 40° off the subject's forward. (The TRC, read from the files, is not
     turned; the orientation files and setups are what this checks.)"""
 
-    def __init__(self, result, deg: float):
+    def __init__(self, result, deg: float, up_G):
         self._result = result
-        up = np.asarray(result.segment_cal.up_G, float)
+        up = np.asarray(up_G, float) / np.linalg.norm(up_G)     # one lab vertical for every sensor
         self._R = rotations.matrix_from_quat(np.r_[np.cos(np.radians(deg) / 2), np.sin(np.radians(deg) / 2) * up])
 
     def __getattr__(self, name):
@@ -149,24 +149,21 @@ def test_subject_facing_40_degrees_off_the_lab_x_gives_the_same_opensim_files(se
     # the markers see the subject turned 40° about the vertical: the IMU file follows the markers'
     # heading, and the setup's turn takes the base's forward direction back onto OpenSim's x
     R_O_G = opensim_from_lab(chains["thigh"].segment_cal.up_G)
-    turned = {s: _FacingTurned(r, TURN_DEG) for s, r in chains.items()}
+    turned = {s: _FacingTurned(r, TURN_DEG, chains["thigh"].segment_cal.up_G) for s, r in chains.items()}
     a = session_orientations(session, chains, "sts_natural_1", R_O_G)
     b = session_orientations(session, turned, "sts_natural_1", R_O_G)
-    # Each heading is a circular mean of per-frame heading errors between the IMU and the marker frame;
-    # that split of an error into heading and tilt is not exactly invariant to turning the reference
-    # when the two frames' tilts differ (the shank's by ~0.3°, issue 28), so 40° comes back to within
-    # a few hundredths of a degree, not to rounding: 0.1° (1.7e-3 in a matrix element) is allowed.
-    assert b.heading_turn_deg - a.heading_turn_deg == pytest.approx(TURN_DEG, abs=0.1)
+    assert b.heading_turn_deg - a.heading_turn_deg == pytest.approx(TURN_DEG, abs=1e-6)
     for column in a.imu:
         for qa, qb in ((a.imu[column], b.imu[column]), (a.markers[column], b.markers[column])):
             Ra = _turn_y(-a.heading_turn_deg) @ _matrices(qa)
             Rb = _turn_y(-b.heading_turn_deg) @ _matrices(qb)
             ok = np.isfinite(Ra).all(axis=(1, 2))
-            assert np.abs(Ra[ok] - Rb[ok]).max() < np.radians(0.1), column
+            assert np.abs(Ra[ok] - Rb[ok]).max() < 1e-6, column
     # in OpenSim's ground the base (thigh) faces x: up × z_B along x at the still start
     R = _turn_y(-b.heading_turn_deg) @ _matrices(b.imu["femur_r_imu"][b.still])
     forward = np.cross([0.0, 1.0, 0.0], R[:, :, 2]).mean(axis=0)
-    assert np.degrees(np.arctan2(-forward[2], forward[0])) == pytest.approx(0.0, abs=0.01)
+    # (1e-4°: the export takes the circular mean of the angles, this the mean of the vectors)
+    assert np.degrees(np.arctan2(-forward[2], forward[0])) == pytest.approx(0.0, abs=1e-4)
 
 
 def test_base_heading_needs_no_markers_and_costs_what_notebook_09_says(session, chains, tmp_path):
@@ -305,7 +302,8 @@ def test_opensense_knee_from_the_setup_files_matches_the_truth_and_imubio(osim, 
 def test_opensense_with_the_subject_facing_40_degrees_off_gives_the_same_hip_and_knee(osim, session, chains,
                                                                                       exported, tmp_path):
     out = tmp_path / "turned"
-    export_session(session, out, chains={s: _FacingTurned(r, TURN_DEG) for s, r in chains.items()})
+    export_session(session, out, chains={s: _FacingTurned(r, TURN_DEG, chains["thigh"].segment_cal.up_G)
+                                                  for s, r in chains.items()})
     straight = _opensense(osim, exported, "sts_natural_1")
     turned = _opensense(osim, out, "sts_natural_1")
     true = pd.read_csv(KNEE / "truth" / "shank" / "sts_natural_1_knee.csv")
