@@ -204,10 +204,27 @@ def _norm(name: str) -> str:
     return re.sub(r"[-_.]+", "-", re.split(r"[<>=!~;\[ ]", name, maxsplit=1)[0]).lower()
 
 
+def _top_level_imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    names = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            names |= {a.name.split(".")[0] for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split(".")[0])
+    return names
+
+
 def test_dependencies_cover_every_import_and_the_kernels():
     declared = {_norm(d) for d in PYPROJECT["project"]["dependencies"]}
     needed = {_norm(d) for d in _imported_distributions().values()}
-    assert needed - declared == set(), f"imported by imubio but not in [project] dependencies: {needed - declared}"
+    # an extra's package (opensim: the session export's model) may be imported, inside a function only
+    extras = {_norm(d) for ds in PYPROJECT["project"].get("optional-dependencies", {}).values() for d in ds}
+    optional = (needed - declared) & extras
+    assert needed - declared - optional == set(), \
+        f"imported by imubio but not in [project] dependencies: {needed - declared - optional}"
+    at_top = set().union(*(_top_level_imports(p) for p in (ROOT / "imubio").rglob("*.py")))
+    assert not {_norm(n) for n in at_top} & optional, "an optional package is imported at a module's top"
     # Not imported, but run: the notebook kernels (ipykernel) and the Dask workers (distributed).
     assert {"ipykernel", "distributed"} <= declared
 
