@@ -128,16 +128,21 @@ def _unit_of(name: str) -> str | None:
     m = re.search(r"\(([^()]*)\)\s*$", name)
     if not m:
         return None
-    unit = m.group(1).strip().lower().replace("deg", "deg").replace("°", "deg")
-    unit = {"g": "g", "deg/s": "deg/s", "degs": "deg/s", "dps": "deg/s", "rad/s": "rad/s",
+    unit = m.group(1).strip().lower().replace("°", "deg")
+    return {"g": "g", "deg/s": "deg/s", "degs": "deg/s", "dps": "deg/s", "rad/s": "rad/s",
             "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/(s^2)": "m/s^2"}.get(unit)
-    return unit
+
+
+def _stem(name: str) -> str:
+    """A column's name without its unit in parentheses and a channel number after it, as a key:
+    Delsys' ``Thigh (3): ACC.X 3 (G)`` → ``thigh3accx``."""
+    return _key(re.sub(r"\s+\d+\s*$", "", re.sub(r"\([^()]*\)\s*$", "", name).rstrip()))
 
 
 def _find(names: list[str], wanted: str, path: Path, device: str | None, vendor: Vendor) -> int:
     """Index of the one column whose name ends with ``wanted`` (and names ``device``)."""
     key = _key(wanted)
-    hits = [k for k, n in enumerate(names) if _key(re.sub(r"\([^()]*\)\s*$", "", n)).endswith(key)]
+    hits = [k for k, n in enumerate(names) if _stem(n).endswith(key)]
     if device is not None:
         hits = [k for k in hits if device.lower() in names[k].lower()]
     if len(hits) == 1:
@@ -224,7 +229,7 @@ def _header(path: Path, spec: Vendor, lines: list[str], accel_first: str):
             continue
         delim = _delimiter(text)
         names = [c.strip() for c in next(csv.reader([text], delimiter=delim))]
-        if not any(_key(re.sub(r"\([^()]*\)\s*$", "", n)).endswith(key) for n in names):
+        if not any(_stem(n).endswith(key) for n in names):
             continue
         extra = 0  # rows under the names that are not numbers: Shimmer's format and units rows
         while k + 1 + extra < len(lines):
@@ -256,7 +261,7 @@ def _data(path: Path, lines: list[str], start: int, delim: str, width: int, comm
     decimal = "," if delim == ";" and any("," in t for t in body[:5]) else "."
     try:
         df = pd.read_csv(io.StringIO("\n".join(body)), sep=delim, header=None, names=range(width),
-                         decimal=decimal, skipinitialspace=True, dtype=str, keep_default_na=False)
+                         decimal=decimal, skipinitialspace=True)
     except pd.errors.ParserError as err:
         raise CSVError(f"{path}: a data line has more cells than the {width} names ({str(err).strip()})") from None
     return df
@@ -265,7 +270,9 @@ def _data(path: Path, lines: list[str], start: int, delim: str, width: int, comm
 def _numbers(path: Path, df, col: int, name: str, first_line: int) -> np.ndarray:
     import pandas as pd
 
-    cells = df[col].str.strip()
+    if pd.api.types.is_numeric_dtype(df[col].dtype):  # parsed by pandas' C reader: the common case
+        return df[col].to_numpy(dtype=np.float64)
+    cells = df[col].astype(str).str.strip().where(df[col].notna(), "")
     vals = pd.to_numeric(cells.str.replace(",", ".", regex=False), errors="coerce")
     bad = vals.isna() & (cells != "")
     if bad.any():

@@ -119,9 +119,31 @@ def test_units_the_file_states_win_over_the_vendors_default_and_a_contrary_study
         read_vendor(path, "shimmer", gyro_units="rad/s")
 
 
-def test_delsys_semicolon_locale(tmp_path):
+@pytest.mark.parametrize("semicolon, numbered", [(True, False), (False, True)])
+def test_delsys_semicolon_locale_and_numbered_channel_names(tmp_path, semicolon, numbered):
     t, accel, gyro = _signals()
     path = tmp_path / "trigno.csv"
-    vendor_layouts.delsys(path, t, accel, gyro, FS, semicolon=True)
+    vendor_layouts.delsys(path, t, accel, gyro, FS, semicolon=semicolon, numbered=numbered)
     rec = read_vendor(path, "delsys")
-    np.testing.assert_allclose(rec.gyro, gyro, atol=1e-8)
+    np.testing.assert_allclose(rec.gyro, gyro, atol=ROUNDING["delsys"][1] * 1.01)
+
+
+def test_opensims_xsens_reader_reads_the_mt_layout_as_imubio_does(tmp_path):
+    # OpenSim's own XsensDataReader (opensim-core) as the oracle of the layout and the numbers
+    osim = pytest.importorskip("opensim")
+    t, accel, gyro = _signals(n=400, fs=100.0)
+    vendor_layouts.xsens_mt(tmp_path / "trial_00B4A1C2.txt", t + 3.0, accel, gyro, 100.0, drop=[])
+    settings = osim.XsensDataReaderSettings()
+    settings.append_ExperimentalSensors(osim.ExperimentalSensor("trial_00B4A1C2", "thigh"))
+    settings.set_trial_prefix("")
+    reader = osim.XsensDataReader(settings)
+    tables = reader.read(str(tmp_path) + "/")
+    theirs = {}
+    for name, table in (("accel", reader.getLinearAccelerationsTable(tables)),
+                        ("gyro", reader.getAngularVelocityTable(tables))):
+        theirs[name] = np.array([[table.getRowAtIndex(k)[0][j] for j in range(3)] for k in range(table.getNumRows())])
+    rate = float(reader.getLinearAccelerationsTable(tables).getTableMetaDataAsString("DataRate"))
+    ours = read_vendor(tmp_path / "trial_00B4A1C2.txt", "xsens_mt")
+    assert rate == pytest.approx(ours.fs, rel=1e-4)
+    np.testing.assert_array_equal(ours.accel, theirs["accel"])  # the same decimal text, parsed alike
+    np.testing.assert_array_equal(ours.gyro, theirs["gyro"])

@@ -84,25 +84,31 @@ def apdm(path, t, accel, gyro, fs, *, label="Right Thigh", sensor_id="XI-010203"
             grp["Accelerometer"] = a
             grp["Gyroscope"] = g
             grp["Time"] = time_us
+            grp["Temperature"] = np.full(len(t), 31.5)
             cfg = grp.create_group("Configuration")
             cfg.attrs["Sample Rate"] = np.uint16(round(fs))
             cfg.attrs["Label 0"] = lab.encode()
+            cfg.attrs["Timezone Offset"] = np.int16(1)
 
 
-def delsys(path, t, accel, gyro, fs, *, semicolon=False):
+def delsys(path, t, accel, gyro, fs, *, semicolon=False, numbered=False):
     """Trigno: a preamble, then a time column ``X[s]`` before every signal; EMG at twice the
     IMU's rate (so its columns run longer and the IMU's end in empty cells), ACC in g, GYRO in
-    °/s; ``semicolon``: the ``;`` and decimal-comma export of a European locale."""
+    °/s; ``semicolon``: the ``;`` and decimal-comma export of a European locale; ``numbered``:
+    Trigno Discover's channel names (``Thigh (3): ACC.X 3 (G)``)."""
     sep = ";" if semicolon else ","
     t0 = t - t[0]  # Trigno's clock starts at 0 with the recording
     n = len(t0)
     t_emg = np.arange(2 * n) / (2 * fs)
     emg = 0.01 * np.sin(2 * np.pi * 50 * t_emg)
     cols = [("X[s]", t_emg), ("Thigh (1): EMG 1 (mV)", emg)]
+    def name(kind, axis, k):
+        return f"Thigh (3): {kind}.{axis} {k + 1} " if numbered else f"Thigh (1): {kind} {axis} "
+
     for axis, k in zip("XYZ", range(3)):
-        cols += [("X[s]", t0), (f"Thigh (1): ACC {axis} (G)", accel[:, k] / G)]
+        cols += [("X[s]", t0), (name("ACC", axis, k) + "(G)", accel[:, k] / G)]
     for axis, k in zip("XYZ", range(3)):
-        cols += [("X[s]", t0), (f"Thigh (1): GYRO {axis} (deg/s)", gyro[:, k] / DEG)]
+        cols += [("X[s]", t0), (name("GYRO", axis, k + 3) + "(deg/s)", gyro[:, k] / DEG)]
     head = ["Application: Trigno Discover (1.6.2)", "Date/Time: 01/12/2026 10:15:02",
             f"Collection Length (seconds): {t0[-1]:.3f}", ""]
     lines = head + [sep.join(name for name, _ in cols)]
