@@ -548,8 +548,30 @@ def sensor_docs(doc: dict, where: Path) -> dict[str, dict]:
                 raise StudyError(f"{where}: sensor {name!r} has no [sensors.{key}] table; each sensor "
                                  "names its segment and its IMU channels (docs/sessions.md)")
         study_name = str(doc.get("name", where.stem))
-        out[name] = {**shared, **{k: v for k, v in entry.items() if k != "name"},
+        out[name] = {**_own_files(shared, name, where), **{k: v for k, v in entry.items() if k != "name"},
                      "name": f"{study_name} · {name}"}
+    return out
+
+
+def _own_files(shared: dict, sensor: str, where: Path) -> dict:
+    """The shared sets with each recording's IMU file this sensor's: an entry may name one IMU
+    file per sensor, ``imu = { thigh = "rise1_thigh.txt", shank = "rise1_shank.txt" }`` (a vendor
+    that writes a file per sensor, as Xsens does)."""
+    out = dict(shared)
+    for key in ("poses", "sit_to_stand", "trials"):
+        table = shared.get(key)
+        if not isinstance(table, dict) or not isinstance(table.get("files"), list):
+            continue
+        files = []
+        for entry in table["files"]:
+            if isinstance(entry, dict) and isinstance(entry.get("imu"), dict):
+                if sensor not in entry["imu"]:
+                    raise StudyError(f"{where}: {key}.files entry {entry!r} names IMU files for "
+                                     f"{sorted(entry['imu'])} but none for sensor {sensor!r}; add "
+                                     f"{sensor} = \"…\" to its imu table")
+                entry = {**entry, "imu": entry["imu"][sensor]}
+            files.append(entry)
+        out[key] = {**table, "files": files}
     return out
 
 

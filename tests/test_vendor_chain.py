@@ -158,3 +158,22 @@ def test_vendor_keys_that_do_not_fit_are_refused(tmp_path, lines, message):
                                      '[characterisation]\nfiles = [{ imu = "imu.csv" }]\n', encoding="utf-8")
     with pytest.raises(StudyError, match=message):
         load_study(tmp_path / "s.toml")
+
+
+def test_a_session_names_each_sensors_own_file_per_trial(tmp_path):
+    from imubio.errors import StudyError
+    from imubio.session import load_session
+
+    for name in ("rise1.c3d", "rise1_thigh.txt", "rise1_shank.txt"):
+        (tmp_path / name).write_text("x")
+    sensor = ('[[sensors]]\nname = "{n}"\n[sensors.segment]\nname = "{n}"\nkind = "cluster"\nside = "right"\n'
+              'cluster = ["{n}1", "{n}2", "{n}3"]\n[sensors.imu]\nsource = "xsens_mt"\n')
+    text = ('[trials]\nfiles = [{ c3d = "rise1.c3d", imu = { thigh = "rise1_thigh.txt", shank = "rise1_shank.txt" } }]\n'
+            + sensor.format(n="thigh") + sensor.format(n="shank"))
+    (tmp_path / "session.toml").write_text(text, encoding="utf-8")
+    session = load_session(tmp_path / "session.toml")
+    assert {n: s.trials[0].imu.name for n, s in session.studies.items()} == {
+        "thigh": "rise1_thigh.txt", "shank": "rise1_shank.txt"}
+    (tmp_path / "session.toml").write_text(text.replace(', shank = "rise1_shank.txt"', ""), encoding="utf-8")
+    with pytest.raises(StudyError, match="none for sensor 'shank'"):
+        load_session(tmp_path / "session.toml")
