@@ -168,8 +168,8 @@ def test_a_session_names_each_sensors_own_file_per_trial(tmp_path):
         (tmp_path / name).write_text("x")
     sensor = ('[[sensors]]\nname = "{n}"\n[sensors.segment]\nname = "{n}"\nkind = "cluster"\nside = "right"\n'
               'cluster = ["{n}1", "{n}2", "{n}3"]\n[sensors.imu]\nsource = "xsens_mt"\n')
-    text = ('[trials]\nfiles = [{ c3d = "rise1.c3d", imu = { thigh = "rise1_thigh.txt", shank = "rise1_shank.txt" } }]\n'
-            + sensor.format(n="thigh") + sensor.format(n="shank"))
+    files = 'files = [{ c3d = "rise1.c3d", imu = { thigh = "rise1_thigh.txt", shank = "rise1_shank.txt" } }]\n'
+    text = "[trials]\n" + files + sensor.format(n="thigh") + sensor.format(n="shank")
     (tmp_path / "session.toml").write_text(text, encoding="utf-8")
     session = load_session(tmp_path / "session.toml")
     assert {n: s.trials[0].imu.name for n, s in session.studies.items()} == {
