@@ -76,9 +76,10 @@ def _smooth(speed: np.ndarray, fs: float) -> np.ndarray:
     """|ω| low-passed at :data:`CUTOFF_HZ`, zero-phase, stretch by stretch between gaps."""
     from imubio import signals
 
+    x = np.asarray(speed, float)
     if fs <= 2.5 * CUTOFF_HZ:
-        return np.asarray(speed, float)
-    return signals.lowpass_runs(np.asarray(speed, float)[:, None], fs, CUTOFF_HZ)[:, 0]
+        return x
+    return signals.lowpass_runs(x[:, None], fs, CUTOFF_HZ)[:, 0]
 
 
 def find_offset(t_imu: np.ndarray, speed_imu: np.ndarray, fs_imu: float,
@@ -133,10 +134,11 @@ def find_offset(t_imu: np.ndarray, speed_imu: np.ndarray, fs_imu: float,
             f"{np.degrees(peaks[0]):.0f} °/s but the markers' segment at {np.degrees(peaks[1]):.0f} °/s: the IMU "
             "file and the marker file are of two recordings (two trials' files swapped?), or the IMU is not on the "
             "markers' segment. Pair the trial's files, or give the offset as imu.time_offset_s")
+    window = max(2.0 / GRID_HZ, 3.0 / fs_imu)  # two grid steps, and at least three IMU samples
     try:
-        fine = signals.estimate_lag(x, y, fs_imu, max_lag_s=2.0 / GRID_HZ)
+        fine = signals.estimate_lag(x, y, fs_imu, max_lag_s=window)
     except DegenerateInputError:
-        warnings.warn(f"{where}: the clock offset's fine search found no peak within ±{2e3 / GRID_HZ:g} ms of "
+        warnings.warn(f"{where}: the clock offset's fine search found no peak within ±{window * 1e3:g} ms of "
                       f"the coarse one ({coarse:+.4f} s); the coarse offset is used (a {1e3 / GRID_HZ:g} ms "
                       "grid): check the trial's ω trace", DegenerateGeometryWarning, stacklevel=2)
         return ClockOffset(coarse, f"own clock, offset {coarse:+.4f} s (coarse only)", r)
