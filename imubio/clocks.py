@@ -146,6 +146,49 @@ def find_offset(t_imu: np.ndarray, speed_imu: np.ndarray, fs_imu: float,
     return ClockOffset(offset, f"own clock, offset {offset:+.6f} s found from |ω| (r = {r:.3f})", r)
 
 
+def rising_edge(time: np.ndarray, pulse: np.ndarray, where: str) -> float:
+    """Time [s] of a sync pulse's first rising edge: where it first crosses halfway between its
+    low and high levels (1st and 99th percentiles), interpolated between the two samples.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(100) / 100.0
+    >>> print(f"{rising_edge(t, (t >= 0.423).astype(float), 'x'):.3f}")
+    0.425
+    """
+    x = np.asarray(pulse, float)
+    ok = np.isfinite(x)
+    if ok.sum() < 2:
+        raise DegenerateInputError(f"{where}: the sync channel is empty")
+    low, high = np.percentile(x[ok], [1, 99])
+    if not high > low:
+        raise DegenerateInputError(f"{where}: the sync channel never changes (it stays at {low:g}): no pulse "
+                                   "to align the clocks on; check the channel, or leave imu.sync_column out")
+    mid = 0.5 * (low + high)
+    up = np.flatnonzero((x[:-1] < mid) & (x[1:] >= mid))
+    if up.size == 0:
+        raise DegenerateInputError(f"{where}: the sync channel has no rising edge (it starts high); "
+                                   "record the pulse after both systems started")
+    k = int(up[0])
+    return float(time[k] + (mid - x[k]) / (x[k + 1] - x[k]) * (time[k + 1] - time[k]))
+
+
+def _sync_offset(study, rec, sig) -> ClockOffset:
+    """The offset from a pulse both systems recorded (``imu.sync_column``, ``imu.optical_sync``)."""
+    from imubio.c3d import read_c3d
+
+    if rec.c3d is None:
+        raise DegenerateInputError(f"trial {rec.name!r}: imu.optical_sync names a C3D analog channel, but the "
+                                   "trial's markers are not in a C3D file")
+    trial = read_c3d(rec.c3d)
+    pulse = trial.analogs_of([study.imu.optical_sync])[:, 0]
+    t_opt = rising_edge(trial.analog_time, pulse, f"trial {rec.name!r}, {rec.c3d.name} {study.imu.optical_sync!r}")
+    t_imu = rising_edge(sig.time, sig.sync, f"trial {rec.name!r}, IMU column {study.imu.sync_column!r}")
+    offset = t_imu - t_opt
+    return ClockOffset(offset, f"own clock, offset {offset:+.6f} s from the sync pulse's rising edge")
+
+
 def _gyro_speed(sig, imu, sensor_cal=None) -> np.ndarray:
     """|ω| [rad/s] from the gyro: through the sensor's calibration when there is one (its bias
     and axes move the lag by a millisecond), else SI as is or volts and counts by the nominal
@@ -178,6 +221,8 @@ def offset_for(study, rec, sig, sensor_cal=None) -> ClockOffset:
     if imu.time_offset_s is not None:
         return ClockOffset(imu.time_offset_s, f"own clock, offset {imu.time_offset_s:+.6f} s "
                                               "(imu.time_offset_s)")
+    if imu.sync_column is not None:
+        return _sync_offset(study, rec, sig)
     key = (repr(rec), repr(study.segment), repr(imu), _stamp(rec), repr(sensor_cal))
     if key not in _CACHE:
         _CACHE[key] = _measure(study, rec, sig, sensor_cal)

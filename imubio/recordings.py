@@ -52,6 +52,8 @@ class ImuSignals:
     #: (:func:`imubio.clocks.trial_imu` brings it onto the optical clock)
     clock: str = "optical"
     clock_offset_s: float | None = None
+    #: the study's ``imu.sync_column`` as logged, on the same samples; None without one
+    sync: np.ndarray | None = None
 
 
 def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
@@ -75,6 +77,7 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
     (500.0, 3, 3)
     """
     labels = list(imu.accel_channels) + list(imu.gyro_channels)
+    sync = None
     if imu.source == "c3d":
         trial = read_c3d(recording.c3d)
         values = trial.analogs_of(labels)
@@ -91,13 +94,16 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
                              f"imu.source is {imu.source!r}")
         rec = read_vendor(recording.imu, imu.source, device=imu.device, accel_channels=imu.accel_channels,
                           gyro_channels=imu.gyro_channels, accel_units=imu.file_units[0],
-                          gyro_units=imu.file_units[1], rate_hz=imu.rate_hz)
+                          gyro_units=imu.file_units[1], rate_hz=imu.rate_hz, sync_column=imu.sync_column)
         time, rate, source = rec.time, rec.fs, recording.imu
         values = np.hstack([rec.accel, rec.gyro])
         labels = list(rec.columns)
+        sync = rec.sync
     else:
         try:
-            time, values = read_imu_csv(recording.csv, channels=labels, layout=imu.layout)
+            extra = [imu.sync_column] if imu.sync_column else []
+            time, values = read_imu_csv(recording.csv, channels=labels + extra, layout=imu.layout)
+            values, sync = (values[:, :6], values[:, 6]) if extra else (values, None)
         except CSVError as err:
             if "milliseconds" not in str(err):
                 raise
@@ -114,7 +120,7 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
     accel = values[:, :3] * (accel_to_si or 1.0)
     gyro = values[:, 3:] * (gyro_to_si or 1.0)
     clock = "optical" if imu.clock == "optical" else "own (not yet brought onto the optical clock)"
-    return ImuSignals(recording.name, np.asarray(time, float), rate, accel, gyro, clock)
+    return ImuSignals(recording.name, np.asarray(time, float), rate, accel, gyro, clock, sync=sync)
 
 
 def join(parts: list[ImuSignals], what: str) -> ImuSignals:

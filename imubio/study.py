@@ -195,6 +195,9 @@ class ImuSpec:
     clock: str = "optical"
     #: the IMU clock minus the optical clock [s] when the study gives it (``imu.time_offset_s``)
     time_offset_s: float | None = None
+    #: a sync pulse both systems recorded: the IMU file's column and the C3D's analog channel
+    sync_column: str | None = None
+    optical_sync: str | None = None
 
     @property
     def vendor(self) -> bool:
@@ -705,8 +708,19 @@ def _clock(reader: _Reader, table: dict, source: str, default: str) -> dict:
     if offset is not None and "clock" in table and clock == "optical":
         raise StudyError(f"{reader.where}: imu.time_offset_s is given with imu.clock = \"optical\"; an "
                          "offset means the IMU has its own clock: leave imu.clock out or set it to \"own\"")
-    return {"clock": "own" if offset is not None else clock,
-            "time_offset_s": None if offset is None else float(offset)}
+    sync = reader.get(table, "imu.sync_column", str, None), reader.get(table, "imu.optical_sync", str, None)
+    if (sync[0] is None) != (sync[1] is None):
+        given, missing = ("sync_column", "optical_sync") if sync[0] else ("optical_sync", "sync_column")
+        raise StudyError(f"{reader.where}: imu.{given} is given without imu.{missing}; a sync pulse is found in "
+                         "both systems: the IMU file's column (sync_column) and the C3D's analog channel "
+                         "(optical_sync)")
+    if sync[0] is not None and (source in ("c3d", "hdf5", "apdm") or offset is not None):
+        why = ("imu.time_offset_s gives the offset already" if offset is not None
+               else f"imu.source {source!r} keeps no sync column imubio reads")
+        raise StudyError(f"{reader.where}: imu.sync_column does not apply: {why}")
+    own = offset is not None or sync[0] is not None
+    return {"clock": "own" if own else clock, "time_offset_s": None if offset is None else float(offset),
+            "sync_column": sync[0], "optical_sync": sync[1]}
 
 
 def _vendor_imu(reader: _Reader, table: dict, vendor) -> ImuSpec:

@@ -96,6 +96,8 @@ SCHEMA: dict[str, dict[str, str]] = {
         "clock": "`\"optical\"` (the IMU's times are the optical system's; default but for vendors' files) or "
                  "`\"own\"` (found per trial by cross-correlating |ω|: docs/vendor_files.md)",
         "time_offset_s": "the IMU clock minus the optical clock [s], when known (instead of finding it)",
+        "sync_column": "the IMU file's column holding a sync pulse the C3D also recorded (with `optical_sync`)",
+        "optical_sync": "the C3D analog channel holding that pulse: the offset is the two rising edges' difference",
         "units": "`\"V\"` or `\"SI\"` for both sensors (or give `accel_units` and `gyro_units`)",
         "accel_units": "`\"V\"`, `\"counts\"`, `\"m/s^2\"` or `\"g\"`",
         "gyro_units": "`\"V\"`, `\"counts\"`, `\"rad/s\"` or `\"deg/s\"`",

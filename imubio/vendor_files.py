@@ -117,6 +117,8 @@ class VendorRecording:
     header_rate_hz: float | None = None
     orientation: np.ndarray | None = None
     dropped: int = 0
+    #: the sync (trigger) column asked for, on the same rows, as logged; None if none was asked
+    sync: np.ndarray | None = None
 
 
 def _key(name: str) -> str:
@@ -163,7 +165,7 @@ def _find(names: list[str], wanted: str, path: Path, device: str | None, vendor:
 def read_vendor(path: str | Path, vendor: str, *, device: str | None = None,
                 accel_channels: tuple[str, ...] | None = None, gyro_channels: tuple[str, ...] | None = None,
                 accel_units: str | None = None, gyro_units: str | None = None,
-                rate_hz: float | None = None) -> VendorRecording:
+                rate_hz: float | None = None, sync_column: str | None = None) -> VendorRecording:
     """Read one sensor of a vendor's IMU file (see :data:`VENDORS`), in SI on the file's clock.
 
     Parameters
@@ -176,6 +178,8 @@ def read_vendor(path: str | Path, vendor: str, *, device: str | None = None,
     accel_units, gyro_units : str, optional — the channels' units where the file does not state
         them (default the vendor's); a file that states others is refused
     rate_hz : float, optional — the rate, where neither header nor clock gives it
+    sync_column : str, optional — a column holding a sync pulse the optical system also
+        recorded (``imu.sync_column``), returned as ``VendorRecording.sync``
 
     Raises
     ------
@@ -193,9 +197,12 @@ def read_vendor(path: str | Path, vendor: str, *, device: str | None = None,
     if not path.is_file():
         raise CSVError(f"{path}: no such file")
     if spec.kind == "hdf5":
+        if sync_column is not None:
+            raise TableError(f"{path}: imu.sync_column is read from text files; an APDM file's clock is "
+                             "found from |ω| (leave imu.sync_column out) or given as imu.time_offset_s")
         return _read_apdm(path, spec, device, rate_hz)
     return _read_text(path, spec, device, accel_channels or spec.accel, gyro_channels or spec.gyro,
-                      accel_units, gyro_units, rate_hz)
+                      accel_units, gyro_units, rate_hz, sync_column)
 
 
 # ----------------------------------------------------------------------------- text layouts
@@ -303,7 +310,7 @@ def _file_unit(path: Path, spec: Vendor, names: list[str], units_rows: list, col
 
 
 def _read_text(path: Path, spec: Vendor, device, accel_names, gyro_names, accel_units, gyro_units,
-               rate_hz) -> VendorRecording:
+               rate_hz, sync_column=None) -> VendorRecording:
     lines = _lines(path)
     k, delim, names, below, preamble = _header(path, spec, lines, accel_names[0])
     start = k + 1 + len(below)
@@ -312,14 +319,15 @@ def _read_text(path: Path, spec: Vendor, device, accel_names, gyro_names, accel_
         raise CSVError(f"{path}: no data rows after the names on line {k + 1}")
     cols_a = [_find(names, n, path, device, spec) for n in accel_names]
     cols_g = [_find(names, n, path, device, spec) for n in gyro_names]
+    cols_s = [] if sync_column is None else [_find(names, sync_column, path, device, spec)]
     ua = _file_unit(path, spec, names, below, cols_a, accel_units, spec.accel_units, "accel")
     ug = _file_unit(path, spec, names, below, cols_g, gyro_units, spec.gyro_units, "gyro")
     comments = [t for t in lines if spec.comment and t.lstrip().startswith(spec.comment)]
     header_rate = _header_rate(spec, preamble + comments)
     first = start + 1
     if spec.clock == "per_signal":
-        return _per_signal(path, df, names, cols_a, cols_g, ua, ug, first)
-    columns = [_numbers(path, df, c, names[c], first) for c in cols_a + cols_g]
+        return _per_signal(path, df, names, cols_a, cols_g + cols_s, ua, ug, first)
+    columns = [_numbers(path, df, c, names[c], first) for c in cols_a + cols_g + cols_s]
     values = np.column_stack(columns)
     last_ok = _complete_rows(path, values, first)
     values = values[:last_ok]
@@ -328,10 +336,10 @@ def _read_text(path: Path, spec: Vendor, device, accel_names, gyro_names, accel_
     n = len(values)
     t = time[0] + np.arange(n) / fs if index is not None else time
     accel = values[:, :3] * _TO_SI[ua]
-    gyro = values[:, 3:] * _TO_SI[ug]
+    gyro = values[:, 3:6] * _TO_SI[ug]
     quat = _orientation(path, df.iloc[:last_ok], names, index, n, first)
     return VendorRecording(t, fs, accel, gyro, tuple(names[c] for c in cols_a + cols_g), clock,
-                           header_rate, quat, dropped)
+                           header_rate, quat, dropped, values[:, 6] if cols_s else None)
 
 
 def _complete_rows(path: Path, values: np.ndarray, first_line: int) -> int:
@@ -474,9 +482,10 @@ def _per_signal(path: Path, df, names, cols_a, cols_g, ua, ug, first) -> VendorR
     fs, _ = _rate_and_index(t0)
     values = np.column_stack([np.interp(t0, t, v, left=np.nan, right=np.nan) for t, v, _ in series])
     accel = values[:, :3] * _TO_SI[ua]
-    gyro = values[:, 3:] * _TO_SI[ug]
-    return VendorRecording(t0, fs, accel, gyro, tuple(s[2] for s in series),
-                           f"X[s] of {series[0][2]} (the others interpolated onto it)")
+    gyro = values[:, 3:6] * _TO_SI[ug]
+    return VendorRecording(t0, fs, accel, gyro, tuple(s[2] for s in series[:6]),
+                           f"X[s] of {series[0][2]} (the others interpolated onto it)",
+                           sync=values[:, 6] if len(series) > 6 else None)
 
 
 # ----------------------------------------------------------------------------- APDM HDF5

@@ -148,6 +148,8 @@ def test_check_reads_every_recording_and_names_each_problem(tmp_path, capsys):
     ('source = "xsens_dot"\ntime_offset_s = "12 s"', "expected the IMU clock minus the optical clock"),
     ('source = "xsens_dot"\nclock = "optical"\ntime_offset_s = 3.0', "an offset means the IMU has its own clock"),
     ('source = "xsense_dot"', "did you mean"),
+    ('source = "xsens_mt"\nsync_column = "SyncIn"', "without imu.optical_sync"),
+    ('source = "apdm"\nsync_column = "S"\noptical_sync = "T"', "keeps no sync column"),
 ])
 def test_vendor_keys_that_do_not_fit_are_refused(tmp_path, lines, message):
     from imubio.errors import StudyError
@@ -177,3 +179,34 @@ def test_a_session_names_each_sensors_own_file_per_trial(tmp_path):
     (tmp_path / "session.toml").write_text(text.replace(', shank = "rise1_shank.txt"', ""), encoding="utf-8")
     with pytest.raises(StudyError, match="none for sensor 'shank'"):
         load_session(tmp_path / "session.toml")
+
+
+def test_a_sync_pulse_both_systems_recorded_gives_the_offset(tmp_path):
+    from imubio.c3d import Trial, read_c3d, write_c3d
+    from imubio.clocks import trial_imu
+
+    _studies(tmp_path, "xsens_mt")
+    c3d = read_c3d(tmp_path / "sts_natural_1.c3d")
+    fs_opt, edge = float(c3d.point_rate), 1.0  # the pulse rises at 1 s on both clocks' own terms
+    t_an = np.arange(c3d.n_frames * 4) / (4 * fs_opt)
+    write_c3d(tmp_path / "synced.c3d", Trial(c3d.points, c3d.point_labels, fs_opt, (t_an >= edge)[:, None] * 5.0,
+                                             ["TRIG"], ["V"], 4 * fs_opt))
+    table = pd.read_csv(tmp_path / "si_sts_natural_1_imu.csv")
+    t = table["time_s"].to_numpy()
+    shift = SHIFTS["sts_natural_1"]
+    fs = 1 / np.median(np.diff(t))
+    vendor_layouts.xsens_mt(tmp_path / "synced.txt", t + shift, table[["a0", "a1", "a2"]].to_numpy(),
+                            table[["g0", "g1", "g2"]].to_numpy(), fs, sync=(t >= edge).astype(float))
+    text = (tmp_path / "vendor.toml").read_text(encoding="utf-8").replace(
+        'source = "xsens_mt"', 'source = "xsens_mt"\nsync_column = "SyncIn"\noptical_sync = "TRIG"')
+    text = text.replace('c3d = "sts_natural_1.c3d", imu = "xsens_mt_sts_natural_1_imu.txt"',
+                        'c3d = "synced.c3d", imu = "synced.txt", name = "synced"')
+    (tmp_path / "synced.toml").write_text(text, encoding="utf-8")
+    study = load_study(tmp_path / "synced.toml")
+    rec = next(r for r in study.sit_to_stand if r.name == "synced")
+    sig = trial_imu(study, rec)
+    # each edge is found halfway between the samples either side of it; the clock wraps every 429 ks
+    wrap = vendor_layouts.WRAP_S["xsens_mt"]
+    found = (sig.clock_offset_s - shift + wrap / 2) % wrap - wrap / 2
+    assert abs(found) <= 0.5 / fs + 0.5 / (4 * fs_opt) + 1e-4, found  # + a tick of 100 µs
+    assert "sync pulse" in sig.clock

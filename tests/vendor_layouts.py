@@ -26,9 +26,10 @@ def _keep(n: int, drop) -> np.ndarray:
     return keep
 
 
-def xsens_mt(path, t, accel, gyro, fs, *, drop=(), rate_line=True):
+def xsens_mt(path, t, accel, gyro, fs, *, drop=(), rate_line=True, sync=None):
     """MT Manager: ``//`` comment lines, tabs, PacketCounter (16 bit) and SampleTimeFine (10 kHz
-    ticks of ``t``, 32 bit: it wraps every :data:`WRAP_S`), Acc in m/s², Gyr in rad/s, a quaternion."""
+    ticks of ``t``, 32 bit: it wraps every :data:`WRAP_S`), Acc in m/s², Gyr in rad/s, a quaternion;
+    ``sync``: a ``SyncIn`` column of these values (a trigger input)."""
     n = len(t)
     keep = _keep(n, drop)
     ticks = np.round(t * 1e4).astype(np.int64) % 2 ** 32
@@ -40,11 +41,11 @@ def xsens_mt(path, t, accel, gyro, fs, *, drop=(), rate_line=True):
         head.insert(7, f"//  Update Rate: {fs:g}Hz")
     head += ["//  Option Flags: AHS Disabled, ICC Disabled", "// Coordinate system: ENU"]
     names = ["PacketCounter", "SampleTimeFine", "Acc_X", "Acc_Y", "Acc_Z", "Gyr_X", "Gyr_Y", "Gyr_Z",
-             "Quat_q0", "Quat_q1", "Quat_q2", "Quat_q3"]
+             "Quat_q0", "Quat_q1", "Quat_q2", "Quat_q3"] + (["SyncIn"] if sync is not None else [])
     lines = head + ["\t".join(names)]
     for k in np.flatnonzero(keep):
         cells = [f"{counter[k]:05d}", f"{ticks[k]}"] + [f"{v:.6f}" for v in (*accel[k], *gyro[k])] + \
-                ["1.000000", "0.000000", "0.000000", "0.000000"]
+                ["1.000000", "0.000000", "0.000000", "0.000000"] + ([f"{sync[k]:g}"] if sync is not None else [])
         lines.append("\t".join(cells))
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
