@@ -160,6 +160,7 @@ def _main(argv: list[str] | None = None) -> int:
                                      "and the [imu.layout] that reads it. HDF5: datasets and attributes. TRC, "
                                      "and a study file, checked as imubio run reads it.")
     ins.add_argument("file", help="a .c3d, .csv/.txt, .h5/.hdf5, .trc or study .toml file")
+    ins.add_argument("--json", action="store_true", help="print it as JSON (for scripts)")
 
     chk = sub.add_parser("check", help="load a study and read every recording, without running notebooks",
                          description="What imubio run would meet first, in seconds: the study's keys, its files, "
@@ -176,8 +177,13 @@ def _main(argv: list[str] | None = None) -> int:
             print("\n".join(lines))
             return 0 if ok else 2
         if args.command == "inspect":
-            from imubio.inspect_files import inspect_any
+            from imubio.inspect_files import inspect_any, inspect_json
 
+            if args.json:
+                import json
+
+                print(json.dumps(inspect_json(args.file), indent=2, ensure_ascii=False))
+                return 0
             text = inspect_any(args.file)
             print(text, end="" if text.endswith("\n") else "\n")
         elif args.command == "compare":

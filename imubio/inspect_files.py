@@ -61,6 +61,32 @@ def inspect_any(path: str | os.PathLike) -> str:
     return _table(path)
 
 
+def inspect_json(path: str | os.PathLike) -> dict:
+    """:func:`inspect_any` for scripts: ``file``, ``kind``, ``report`` (the text), and for a
+    vendor's file ``vendor``, ``rate_hz``, ``samples``, ``clock``, ``channels`` and ``imu_lines``
+    (the ``[imu]`` lines to paste)."""
+    import warnings
+
+    from imubio.vendor_files import match_vendor, read_vendor
+
+    path = Path(path)
+    text = inspect_any(path)
+    kind = next((ln.split(": ", 1)[1] for ln in text.splitlines() if ln.startswith("Kind: ")), "")
+    out = {"file": str(path), "kind": kind, "report": text}
+    vendor = match_vendor(path) if path.suffix.lower() not in (".trc", ".toml") else None
+    if vendor is not None and "Read it with" in text:
+        device = next((ln.split('"')[1] for ln in text.splitlines() if ln.strip().startswith("device = ")), None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            rec = read_vendor(path, vendor, device=device)
+        lines = text.splitlines()
+        start = lines.index("  [imu]")
+        out.update(vendor=vendor, rate_hz=rec.fs, samples=len(rec.time), clock=rec.clock,
+                   channels=list(rec.columns), device=device,
+                   imu_lines=[ln.strip() for ln in lines[start:] if ln.strip() and not ln.strip().startswith("#")])
+    return out
+
+
 # ------------------------------------------------------------------------------ vendors' files
 def _vendor(path: Path, vendor: str) -> str:
     """What a vendor's reader makes of ``path``, and the ``[imu]`` lines that read it."""

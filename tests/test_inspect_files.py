@@ -88,3 +88,17 @@ def test_inspect_refuses_a_folder_and_an_unknown_binary(tmp_path, capsys):
     assert "is a folder" in capsys.readouterr().err
     assert cli_main(["inspect", str(DATA / "pose_1.c3d")]) == 0
     assert capsys.readouterr().out.startswith("File:")
+
+
+def test_inspect_json_gives_the_vendor_and_the_imu_lines_that_read_the_file(tmp_path, capsys):
+    import json
+
+    from imubio.vendor_files import read_vendor
+
+    path = _movella_dot(tmp_path / "dot.csv")
+    assert cli_main(["inspect", str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["vendor"] == "xsens_dot" and doc["samples"] == 200 and doc["imu_lines"] == ["[imu]", 'source = "xsens_dot"']
+    # the lines it prints read the file
+    assert len(read_vendor(path, doc["imu_lines"][1].split('"')[1]).time) == 200
+    assert json.loads(json.dumps(doc))["report"].startswith("File: ")

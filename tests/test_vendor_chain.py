@@ -2,6 +2,7 @@
 samples give on the optical clock (docs/vendor_files.md): R_B_S, the lag and |ω|'s RMSE."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -210,3 +211,40 @@ def test_a_sync_pulse_both_systems_recorded_gives_the_offset(tmp_path):
     found = (sig.clock_offset_s - shift + wrap / 2) % wrap - wrap / 2
     assert abs(found) <= 0.5 / fs + 0.5 / (4 * fs_opt) + 1e-4, found  # + a tick of 100 µs
     assert "sync pulse" in sig.clock
+
+
+@pytest.mark.parametrize("vendor", ["xsens_dot", "apdm"])
+def test_broads_recording_in_a_vendor_layout_aligned_from_motion_gives_the_shipped_result(tmp_path, vendor):
+    # BROAD trial 24 (a rigid body, 285.7 Hz IMU, aligned from motion), its IMU on a clock of its own
+    from imubio import motion
+    from imubio.imu_files import read_imu_hdf5
+
+    broad = Path(__file__).resolve().parents[1] / "data" / "real" / "broad"
+    t, data = read_imu_hdf5(broad / "24_disturbed_tapping_A_imu.h5", ["imu_acc", "imu_gyr"], columns=3)
+    shift = 1_764_000_000.0 + 0.3456
+    fs = 1 / np.median(np.diff(t))
+    name = f"imu{vendor_layouts.SUFFIX[vendor]}"
+    vendor_layouts.write(vendor, tmp_path / name, t + shift, data["imu_acc"], data["imu_gyr"], fs)
+    (tmp_path / "pose.csv").symlink_to(broad / "24_disturbed_tapping_A_pose.csv")
+    text = (broad / "study_24.toml").read_text(encoding="utf-8")
+    imu = text[text.index("[imu]"):text.index("[trials]")]
+    device = '\ndevice = "Right Thigh"' if vendor == "apdm" else ""
+    text = text.replace(imu, f'[imu]\nsource = "{vendor}"{device}\n\n').replace(
+        'hdf5 = "24_disturbed_tapping_A_imu.h5", pose = "24_disturbed_tapping_A_pose.csv"',
+        f'imu = "{name}", pose = "pose.csv"')
+    (tmp_path / "study.toml").write_text(text, encoding="utf-8")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ImubioWarning)
+        new = motion.run(load_study(tmp_path / "study.toml"))
+        shipped = motion.run(load_study(broad / "study_24.toml"))
+    a, b = new.alignments["24_disturbed_tapping_A"], shipped.alignments["24_disturbed_tapping_A"]
+    assert np.degrees(Rotation.from_matrix(a.R_B_S @ b.R_B_S.T).magnitude()) < 0.01
+    wrap = vendor_layouts.WRAP_S[vendor]
+    total = new.imu["24_disturbed_tapping_A"].clock_offset_s - shift + a.lag_s
+    total = (total + wrap / 2) % wrap - wrap / 2 if wrap else total
+    assert abs(total - b.lag_s) < 0.5e-3, (total, b.lag_s)
+    # |ω| RMSE at every stage after the alignment ("as shipped" is before it: on the IMU's own clock
+    # the shipped timing is another one, set by the offset found)
+    st_new, st_old = new.stage_table(), shipped.stage_table()
+    diff = (st_new["rmse_|ω| [°/s]"] - st_old["rmse_|ω| [°/s]"]).abs().drop("as shipped", level="stage")
+    assert len(diff) == 3 and (diff < 0.01).all(), diff
