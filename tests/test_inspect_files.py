@@ -98,7 +98,8 @@ def test_inspect_json_gives_the_vendor_and_the_imu_lines_that_read_the_file(tmp_
     path = _movella_dot(tmp_path / "dot.csv")
     assert cli_main(["inspect", str(path), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["vendor"] == "xsens_dot" and doc["samples"] == 200 and doc["imu_lines"] == ["[imu]", 'source = "xsens_dot"']
+    assert doc["vendor"] == "xsens_dot" and doc["samples"] == 200
+    assert doc["imu_lines"] == ["[imu]", 'source = "xsens_dot"']
     # the lines it prints read the file
     assert len(read_vendor(path, doc["imu_lines"][1].split('"')[1]).time) == 200
     assert json.loads(json.dumps(doc))["report"].startswith("File: ")
