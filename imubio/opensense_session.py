@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from imubio import joint_imu, rotations
-from imubio.errors import DegenerateInputError, ImubioError, StudyError
+from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError, StudyError
 from imubio.marker_files import write_trc
 from imubio.opensim_export import MANIFEST, R_O_W, _inputs, _quat, _refuse_inputs
 from imubio.opensim_files import (
@@ -266,6 +266,50 @@ def session_orientations(session, chains: dict, name: str, R_O_G: np.ndarray, *,
                         still, float(np.degrees(theta)))
 
 
+#: IMU and markers may disagree on a segment's orientation by this much [°] before the export warns:
+#: 10× the twin's worst (0.5°), far below what a wrong quaternion convention or mounting gives (tens).
+AGREEMENT_WARN_DEG = 5.0
+
+
+def agreement(trial: SessionTrial, heading: str) -> dict:
+    """Per column: how far the IMU's segment orientation is from the markers' [°], at the still start
+    (the calibration rows) and over the trial (RMS): the tilt (the vertical seen in B, which no heading
+    changes) and, with ``heading = "markers"``, the whole rotation. OpenSense would take a large one
+    for motion (opensim-core #3264)."""
+    out = {}
+    up = np.array([0.0, 1.0, 0.0])  # O's vertical
+    for column, q_imu in trial.imu.items():
+        R_imu, R_mk = rotations.matrix_from_quat(q_imu), rotations.matrix_from_quat(trial.markers[column])
+        v_imu, v_mk = np.einsum("nji,j->ni", R_imu, up), np.einsum("nji,j->ni", R_mk, up)
+        tilt = np.degrees(np.arccos(np.clip(np.einsum("ni,ni->n", v_imu, v_mk), -1.0, 1.0)))
+        entry = {"tilt_still_deg": _nan_mean(tilt[trial.still]), "tilt_rms_deg": _nan_rms(tilt)}
+        if heading == "markers":
+            whole = np.degrees(rotations.rotation_angle(np.einsum("nji,njk->nik", R_mk, R_imu)))
+            entry.update(angle_still_deg=_nan_mean(whole[trial.still]), angle_rms_deg=_nan_rms(whole))
+        out[column] = {k: round(v, 4) for k, v in entry.items()}
+    return out
+
+
+def _nan_mean(x: np.ndarray) -> float:
+    return float(np.nanmean(x)) if np.isfinite(x).any() else float("nan")
+
+
+def _nan_rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.nanmean(x ** 2))) if np.isfinite(x).any() else float("nan")
+
+
+def _warn_disagreement(name: str, checks: dict) -> None:
+    for column, entry in checks.items():
+        worst = max(v for k, v in entry.items() if np.isfinite(v))
+        if worst > AGREEMENT_WARN_DEG:
+            warnings.warn(f"trial {name!r}, {column}: the IMU's segment orientation is {worst:.1f}° from the "
+                          f"markers' ({', '.join(f'{k} {v:g}' for k, v in entry.items())}; more than "
+                          f"{AGREEMENT_WARN_DEG:g}°): OpenSense's IK would follow it. Check that sensor's R_B_S "
+                          "(its poses or motion), its channels' axes, the segment's landmarks, and whether its "
+                          "gyro clipped in this trial (a drift over the trial, not at its still start), before IK",
+                          DegenerateGeometryWarning, stacklevel=3)
+
+
 def _mean_quat(q: np.ndarray) -> np.ndarray:
     """The chordal mean of sign-continuous unit quaternions (K, 4) → (4,)."""
     q = q[np.isfinite(q).all(axis=1)]
@@ -418,7 +462,10 @@ def _write_session(session, chains, out: Path, columns: dict, R_O_G, up_G, headi
                                orientations_file=imu_file.name, results_directory="ik",
                                sensor_to_opensim_rad=(0.0, -np.radians(trial.heading_turn_deg), 0.0),
                                time_range_s=(start, stop)))
+        checks = agreement(trial, heading)
+        _warn_disagreement(rec.name, checks)
         record[rec.name] = {"heading_turn_deg": round(trial.heading_turn_deg, 6),
+                            "imu_vs_markers_deg": checks,
                             "still_start_s": [round(float(trial.time[trial.still][0]), 6),
                                               round(float(trial.time[trial.still][-1]), 6)],
                             "ik_time_range_s": [round(start, 6), round(stop, 6)]}

@@ -56,6 +56,7 @@ from imubio.run_folders import (  # noqa: F401 (the run folder's rules; cohort a
     work_folder,
     write_manifest,
 )
+from imubio.timeseries import write_timeseries
 
 #: The suite folder (a clone, an ``imubio init`` folder, or the installed copy: :mod:`imubio.suite`).
 PROJECT_ROOT = suite.current().root
@@ -635,7 +636,9 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
                 if study.characterisation_only:  # writes calibration.json, calibration_imucal.json
                     summary = results_mod.characterisation_results(study, work)
                     return summary, results_mod.trials_table(summary)
-                summary = results_mod.study_results(_chain_of(study, work, shared))
+                result = _chain_of(study, work, shared)
+                write_timeseries(result, work / "timeseries")  # every trial, sample by sample
+                summary = results_mod.study_results(result)
                 return summary, results_mod.trials_table(summary)
 
             # the chain once, shared by the notebooks (each would compute it again)

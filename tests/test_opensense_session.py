@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 from imubio import joints, pipeline, rotations
-from imubio.errors import StudyError
+from imubio.errors import DegenerateGeometryWarning, StudyError
 from imubio.opensense_session import export_session, session_orientations
 from imubio.opensim_export import MANIFEST
 from imubio.opensim_files import opensim_from_lab, read_opensim_table, read_orientations_sto
@@ -317,3 +317,37 @@ def test_opensense_with_the_subject_facing_40_degrees_off_gives_the_same_hip_and
     # the pelvis (locked upright, facing OpenSim's x) sees the thigh as it did with the subject facing x
     for coordinate in ("hip_flexion_r", "hip_adduction_r", "hip_internal_rotation_r", "knee_flexion_r"):
         assert _rmse(turned[coordinate], straight[coordinate]) < 0.05, coordinate
+
+
+class _MountedOff:
+    """A chain whose R_B_S is ``deg`` off about the sensor's x: the IMU's segment orientation then
+    disagrees with the markers' by about that much in every frame."""
+
+    def __init__(self, result, deg: float):
+        self._result, self._deg = result, deg
+
+    def __getattr__(self, name):
+        return getattr(self._result, name)
+
+    def R_B_S_of(self, name):
+        a = np.radians(self._deg)
+        turn = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+        return self._result.R_B_S_of(name) @ turn
+
+
+def test_the_export_records_how_far_imu_and_markers_agree_and_warns_before_ik(session, chains, exported, tmp_path):
+    from imubio.opensense_session import AGREEMENT_WARN_DEG
+
+    doc = json.loads((exported / "opensim_export.json").read_text())
+    for name, trial in doc["trials"].items():
+        for column, entry in trial["imu_vs_markers_deg"].items():
+            assert set(entry) == {"tilt_still_deg", "tilt_rms_deg", "angle_still_deg", "angle_rms_deg"}
+            if name == "sts_fast_1" and column == "femur_r_imu":
+                # the fast rise clips the thigh's gyro (±150 °/s): its filtered orientation drifts off, and
+                # the export says so before OpenSense would follow it
+                assert entry["angle_rms_deg"] > AGREEMENT_WARN_DEG > entry["angle_still_deg"], entry
+            else:  # the twin's IMU and markers agree to a fraction of a degree
+                assert max(entry.values()) < 1.0, (name, column, entry)
+    off = {**chains, "shank": _MountedOff(chains["shank"], 20.0)}
+    with pytest.warns(DegenerateGeometryWarning, match="tibia_r_imu: the IMU's segment orientation is 19"):
+        export_session(session, tmp_path / "off", chains=off)

@@ -1,0 +1,67 @@
+"""The time series a run writes per trial: the calibrated IMU in the segment frame, and what
+the metrics compare, sample by sample (``timeseries/`` of a run; docs/results.md).
+
+* ``<trial>_imu.csv`` — the IMU on its own samples, time moved onto the optical clock (the
+  measured lag removed), calibrated and rotated into the segment frame B by R_B_S, nothing
+  filtered: ``acc_x … acc_z [m/s^2]`` (specific force at the sensor) and ``gyr_x … gyr_z
+  [rad/s]`` — gaitmap's column names, each with its unit.
+* ``<trial>_compared.csv`` — the two systems as the metrics see them (both low-passed alike):
+  ω_B from the IMU and from the optical system [rad/s], the COM's specific force from both
+  [m/s²] where the chain has it (static poses), and ``used`` (1: the sample enters the metrics).
+
+Either chain's result serves (:class:`imubio.contract.ChainResult`); numbers are written at
+9 significant digits, more than any of them is known to.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["imu_table", "compared_table", "write_timeseries"]
+
+_AXES = "xyz"
+
+
+def imu_table(result, name: str) -> pd.DataFrame:
+    """Trial ``name``'s calibrated IMU in B, on the optical clock (see the module notes)."""
+    time, _, omega_S, f_S = result.imu_in_si(name)
+    R_B_S = result.R_B_S_of(name)
+    acc, gyr = f_S @ R_B_S.T, omega_S @ R_B_S.T
+    cols = {"time_s": time}
+    cols.update({f"acc_{a} [m/s^2]": acc[:, k] for k, a in enumerate(_AXES)})
+    cols.update({f"gyr_{a} [rad/s]": gyr[:, k] for k, a in enumerate(_AXES)})
+    return pd.DataFrame(cols)
+
+
+def compared_table(result, name: str) -> pd.DataFrame:
+    """Trial ``name``'s two systems as the metrics compare them (see the module notes)."""
+    c = result.comparisons[name]
+    cols = {"time_s": c.time}
+    if hasattr(c, "omega_markers_B"):  # the static-pose chain: on the IMU's samples, COM force too
+        series = {"omega_B_imu": (c.omega_imu_B, "rad/s"), "omega_B_markers": (c.omega_markers_B, "rad/s"),
+                  "f_com_B_imu": (c.f_imu_B, "m/s^2"), "f_com_B_markers": (c.f_markers_B, "m/s^2")}
+        used = c.used
+    else:  # the motion chain: on the optical samples, at its headline stage (both low-passed)
+        stage = result.headline_stage
+        series = {"omega_B_imu": (c.omega_imu_B[stage], "rad/s"), "omega_B_optical": (c.omega_ref_B[stage], "rad/s")}
+        used = np.isfinite(c.omega_imu_B[stage]).all(axis=1) & np.isfinite(c.omega_ref_B[stage]).all(axis=1)
+    for stem, (values, unit) in series.items():
+        cols.update({f"{stem}_{a} [{unit}]": values[:, k] for k, a in enumerate(_AXES)})
+    cols["used"] = np.asarray(used, dtype=int)
+    return pd.DataFrame(cols)
+
+
+def write_timeseries(result, folder: str | Path) -> list[Path]:
+    """Write both tables of every trial into ``folder`` (created); returns the files written."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name in result.trial_names:
+        for kind, table in (("imu", imu_table(result, name)), ("compared", compared_table(result, name))):
+            path = folder / f"{name}_{kind}.csv"
+            table.to_csv(path, index=False, float_format="%.9g", lineterminator="\n")
+            written.append(path)
+    return written
