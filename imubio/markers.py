@@ -33,7 +33,15 @@ __all__ = [
     "foot_frame",
     "shank_frame",
     "pelvis_frame",
+    "EXACT_AXES",
 ]
+
+#: Which of a thigh's or shank's two landmark directions its frame keeps exactly (the other is
+#: made normal to it): ``"long"`` the segment's y (distal → proximal joint centre),
+#: ``"mediolateral"`` its z (along the epicondyles or the malleoli). Wu et al. (2002) keep the
+#: thigh's long axis and the shank's medio-lateral one; labs that define the shank by its long
+#: axis choose ``"long"`` (docs/frames.md).
+EXACT_AXES = ("long", "mediolateral")
 
 
 @dataclass(frozen=True)
@@ -246,6 +254,7 @@ def segment_frame(
     side: str = "right",
     *,
     com_fraction: float = 0.4095,
+    exact_axis: str = "long",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Thigh frame B and its origin (the COM) from three anatomical markers.
 
@@ -259,6 +268,10 @@ def segment_frame(
     - origin = GT + ``com_fraction`` · (K − GT) (segment COM; 0.4095 from the
       proximal end is de Leva 1996, male thigh).
 
+    That keeps the long axis exact (``exact_axis="long"``, Wu et al. 2002). With
+    ``exact_axis="mediolateral"`` the epicondyle line is kept instead: ``z_B`` =
+    unit(LFE − MFE) (right), ``y_B`` = K → GT made perpendicular to it, ``x_B = y_B × z_B``.
+
     Vectorised over any leading dimensions. Inputs with NaN give NaN; finite
     but degenerate frames (coincident markers, or epicondyle line parallel to
     the thigh axis) give NaN and one :class:`DegenerateGeometryWarning`.
@@ -271,6 +284,8 @@ def segment_frame(
         Which thigh.
     com_fraction : float, default 0.4095
         COM position from GT towards K, as a fraction of the thigh length.
+    exact_axis : {"long", "mediolateral"}, default "long"
+        Which landmark direction the frame keeps exactly (:data:`EXACT_AXES`).
 
     Returns
     -------
@@ -298,10 +313,16 @@ def segment_frame(
             raise DegenerateInputError(f"{nm} has shape {a.shape}; expected (..., 3).")
     if side not in ("right", "left"):
         raise ImubioError(f"side = {side!r}; expected 'right' or 'left'.")
+    _check_exact_axis(exact_axis)
     gt, lfe, mfe = np.broadcast_arrays(gt, lfe, mfe)
     knee = 0.5 * (lfe + mfe)
     yv = gt - knee
     zv = lfe - mfe if side == "right" else mfe - lfe
+    if exact_axis == "mediolateral":
+        R = _frame_keeping_z(yv, zv)
+        _warn_degenerate(R, np.isfinite(R).all(axis=(-2, -1)), gt, lfe, mfe,
+                         message="coincident markers or an epicondyle line parallel to the thigh axis")
+        return R, gt + float(com_fraction) * (knee - gt)
     with np.errstate(invalid="ignore", divide="ignore"):
         ly = np.linalg.norm(yv, axis=-1, keepdims=True)
         y = yv / ly
@@ -517,6 +538,37 @@ def _side_sign(side: str) -> float:
     return 1.0 if side == "right" else -1.0
 
 
+def _check_exact_axis(exact_axis: str) -> None:
+    if exact_axis not in EXACT_AXES:
+        raise ImubioError(f"exact_axis = {exact_axis!r}; expected one of {', '.join(map(repr, EXACT_AXES))}.")
+
+
+def _frame_keeping_z(long_v, ml_v):
+    """[x y z] with z = unit(ml_v) exactly, y = long_v made normal to z, x = y × z; NaN where
+    degenerate (long_v along ml_v, or a zero vector)."""
+    z = _unit(ml_v)
+    y = _unit(long_v - np.sum(long_v * z, axis=-1, keepdims=True) * z)
+    with np.errstate(invalid="ignore"):
+        flat = (np.linalg.norm(long_v - np.sum(long_v * z, axis=-1, keepdims=True) * z, axis=-1)
+                <= 1e-6 * np.linalg.norm(long_v, axis=-1))
+    R = np.stack([np.cross(y, z), y, z], axis=-1)
+    R[flat] = np.nan
+    return R
+
+
+def _frame_keeping_y(long_v, ml_v):
+    """[x y z] with y = unit(long_v) exactly, z = ml_v made normal to y, x = y × z; NaN where
+    degenerate."""
+    y = _unit(long_v)
+    zp = ml_v - np.sum(ml_v * y, axis=-1, keepdims=True) * y
+    z = _unit(zp)
+    with np.errstate(invalid="ignore"):
+        flat = np.linalg.norm(zp, axis=-1) <= 1e-6 * np.linalg.norm(ml_v, axis=-1)
+    R = np.stack([np.cross(y, z), y, z], axis=-1)
+    R[flat] = np.nan
+    return R
+
+
 def _frame_from_axes(x, z, what: str):
     """R with columns x, y = z × x, z (x, z unit and perpendicular); NaN where degenerate."""
     y = np.cross(z, x)
@@ -623,7 +675,8 @@ def foot_frame(toe: ArrayLike, heel: ArrayLike, fifth_metatarsal: ArrayLike,
 
 def shank_frame(lateral_malleolus: ArrayLike, medial_malleolus: ArrayLike,
                 lateral_condyle: ArrayLike, medial_condyle: ArrayLike,
-                side: str) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+                side: str, *, exact_axis: str = "mediolateral"
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Shank (tibia/fibula) frame, ISB (Wu et al. 2002, J Biomech 35:543, §2.3.3).
 
     IM = midpoint of the malleoli (origin), IC = midpoint of the tibial condyles.
@@ -631,11 +684,20 @@ def shank_frame(lateral_malleolus: ArrayLike, medial_malleolus: ArrayLike,
     right; ``x`` = unit((IC − IM) × z): perpendicular to the torsional plane through IM,
     IC and the malleolar line, anterior; ``y = z × x`` (superior, close to IM → IC).
 
+    That keeps the malleolar line exact (``exact_axis="mediolateral"``, ISB). With
+    ``exact_axis="long"`` the long axis is kept instead: ``y`` = unit(IC − IM) exactly,
+    ``z`` = the malleolar line made perpendicular to it, ``x = y × z``. ``x`` is the same
+    in both (normal to the torsional plane); the two differ by a turn about it, the
+    malleolar line's tilt from the plane normal to IM → IC (atan(12/72) ≈ 9.5° for
+    malleoli 12 mm apart in height over 72 mm).
+
     Parameters
     ----------
     lateral_malleolus, medial_malleolus, lateral_condyle, medial_condyle : array_like, shape (..., 3)
         LM, MM, LC, MC [m].
     side : {"right", "left"}
+    exact_axis : {"mediolateral", "long"}, default "mediolateral"
+        Which landmark direction the frame keeps exactly (:data:`EXACT_AXES`).
 
     Returns
     -------
@@ -658,7 +720,13 @@ def shank_frame(lateral_malleolus: ArrayLike, medial_malleolus: ArrayLike,
                                             lateral_condyle, medial_condyle)))
     if lm.shape[-1:] != (3,):
         raise DegenerateInputError(f"landmarks have shape {lm.shape}; expected (..., 3).")
+    _check_exact_axis(exact_axis)
     im, ic = 0.5 * (lm + mm), 0.5 * (lc + mc)
+    if exact_axis == "long":
+        R = _frame_keeping_y(ic - im, _side_sign(side) * (lm - mm))
+        _warn_degenerate(R, np.isfinite(R).all(axis=(-2, -1)), lm, mm, lc, mc,
+                         message="the malleolar line is parallel to the shank axis or markers coincide")
+        return R, im
     z = _unit(_side_sign(side) * (lm - mm))
     x = _unit(np.cross(ic - im, z))
     R, ok = _frame_from_axes(x, z, "shank")

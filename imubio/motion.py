@@ -48,10 +48,10 @@ STAGES = ("as shipped", "aligned", "bias removed", "low-pass")
 #: The landmark roles each anatomical segment kind needs, in the order its frame takes them.
 LANDMARK_ROLES = {k: v for k, v in LANDMARKS.items() if v}
 _FRAMES = {
-    "thigh": lambda p, side: markers.segment_frame(*p, side)[0],
-    "shank": lambda p, side: markers.shank_frame(*p, side)[0],
-    "foot": lambda p, side: markers.foot_frame(*p, side)[0],
-    "pelvis": lambda p, side: markers.pelvis_frame(*p)[0],
+    "thigh": lambda p, seg: markers.segment_frame(*p, seg.side, exact_axis=seg.exact_axis or "long")[0],
+    "shank": lambda p, seg: markers.shank_frame(*p, seg.side, exact_axis=seg.exact_axis or "mediolateral")[0],
+    "foot": lambda p, seg: markers.foot_frame(*p, seg.side)[0],
+    "pelvis": lambda p, seg: markers.pelvis_frame(*p)[0],
 }
 
 
@@ -230,7 +230,7 @@ def _marker_pose(study: Study, rec: Recording):
         warnings.simplefilter("ignore", RuntimeWarning)
         if not cluster or set(cluster) <= set(labels):
             # the landmarks are tracked themselves: the frame from them, frame by frame
-            R = frame(tuple(lm[:, i] for i in range(len(labels))), seg.side)
+            R = frame(tuple(lm[:, i] for i in range(len(labels))), seg)
             return (trial.point_time, fs, R, markers.rigid_fit_rms(lm), f"{seg.kind} frame from "
                     f"the landmarks {', '.join(labels)} in every frame")
         # technical cluster tracked; landmarks placed in it from the recording's average
@@ -238,7 +238,7 @@ def _marker_pose(study: Study, rec: Recording):
         ref = markers.cluster_reference(pts)
         fit = markers.fit_cluster(pts, ref)
         lm_M = np.nanmean(np.einsum("nji,nmj->nmi", fit.R_G_M, lm - fit.p_G_M[:, None]), axis=0)
-    R_M_B = frame(tuple(lm_M[i] for i in range(len(labels))), seg.side)
+    R_M_B = frame(tuple(lm_M[i] for i in range(len(labels))), seg)
     return (trial.point_time, fs, fit.R_G_M @ R_M_B, fit.rms,
             f"{seg.kind} frame from the landmarks {', '.join(labels)} placed in the cluster "
             f"{', '.join(cluster)} (their average over the recording), tracked by a rigid fit")

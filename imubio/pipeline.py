@@ -98,6 +98,12 @@ def _still_frames(trial: Trial, imu: ImuSignals, rest: slice) -> np.ndarray:
     return np.flatnonzero((trial.point_time >= t0) & (trial.point_time <= t1))
 
 
+def _exact_axis(segment) -> dict:
+    """The frame builder's ``exact_axis`` keyword when the study chose one (else the builder's
+    own default, the same convention)."""
+    return {} if segment.exact_axis is None else {"exact_axis": segment.exact_axis}
+
+
 def anatomical_frame(study: Study, name: str, anatomical_G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The segment frame B and its COM in G from the anatomical markers' mean positions in a pose.
 
@@ -105,7 +111,7 @@ def anatomical_frame(study: Study, name: str, anatomical_G: np.ndarray) -> tuple
     ``com_fraction`` of the way from GT to the epicondyles' midpoint. ``"shank"``:
     :func:`imubio.markers.shank_frame` (ISB, Wu et al. 2002), the COM ``com_fraction`` of the
     way from the tibial condyles' midpoint to the malleoli's (de Leva 1996 measures the shank
-    from the knee: 0.4459 male, 0.4416 female).
+    from the knee: 0.4459 male, 0.4416 female). Either keeps ``segment.exact_axis`` exact.
 
     Parameters
     ----------
@@ -115,10 +121,11 @@ def anatomical_frame(study: Study, name: str, anatomical_G: np.ndarray) -> tuple
     seg = study.segment
     if seg.kind == "thigh":
         checks.anatomical_markers(seg, name, *anatomical_G)
-        return markers.segment_frame(*anatomical_G, side=seg.side, com_fraction=seg.com_fraction)
+        return markers.segment_frame(*anatomical_G, side=seg.side, com_fraction=seg.com_fraction,
+                                     **_exact_axis(seg))
     if seg.kind == "shank":
         lm, mm, lc, mc = anatomical_G
-        R_G_B, im = markers.shank_frame(lm, mm, lc, mc, seg.side)
+        R_G_B, im = markers.shank_frame(lm, mm, lc, mc, seg.side, **_exact_axis(seg))
         ic = 0.5 * (lc + mc)
         return R_G_B, ic + seg.com_fraction * (im - ic)
     raise StudyError(f"{study.path}: the static poses build B for segment.kind 'thigh' or 'shank', "

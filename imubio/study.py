@@ -71,6 +71,10 @@ _RECORDING_KEYS = tuple(study_schema.RECORDING)
 #: The keys of a recording that hold its markers (any one of them; see :mod:`imubio.marker_files`).
 MARKER_FILE_KEYS = ("c3d", "trc", "markers_csv")
 #: The OpenSim body a segment kind's sensor is exported on (``segment.opensim_body``), per side.
+#: Which landmark direction each segment kind's frame keeps exactly unless ``segment.exact_axis``
+#: says otherwise (:data:`imubio.markers.EXACT_AXES`): Wu et al. (2002) keep the thigh's long axis
+#: and the shank's malleolar line. The other kinds' frames have one definition each.
+EXACT_AXIS_DEFAULTS = {"thigh": "long", "shank": "mediolateral"}
 OPENSIM_BODIES = {"thigh": "femur_{s}", "shank": "tibia_{s}", "foot": "calcn_{s}", "pelvis": "pelvis"}
 
 
@@ -111,7 +115,9 @@ class SegmentSpec:
     ``kind`` is ``"thigh"`` (the paper's), ``"shank"``, ``"foot"``, ``"pelvis"`` (from the
     anatomical markers :data:`LANDMARKS` names), ``"cluster"`` (the cluster's own frame,
     made consistent between left and right) or ``"rigid_body"`` (the optical system's
-    pose table). ``landmarks`` maps each role to the study's marker label.
+    pose table). ``landmarks`` maps each role to the study's marker label. ``exact_axis``
+    (thigh and shank) says which landmark direction B keeps exactly: ``"long"`` (y, distal
+    to proximal) or ``"mediolateral"`` (z), the other made normal to it.
     """
 
     name: str
@@ -121,6 +127,9 @@ class SegmentSpec:
     landmarks: dict = field(default_factory=dict)
     com_fraction: float = 0.4095
     opensim_body: str | None = None
+    #: the landmark direction the frame keeps exactly (thigh and shank: :data:`EXACT_AXIS_DEFAULTS`
+    #: unless the study says; None for kinds with one definition)
+    exact_axis: str | None = None
 
     @property
     def anatomical(self) -> tuple[str, ...]:
@@ -452,7 +461,8 @@ def _parse_study(reader: _Reader, sensor: str | None) -> Study:
                                           "sensor alone" if sensor_only else "segment"), side=side,
                           cluster=cluster, kind=kind, landmarks=_landmarks(reader, seg, kind),
                           com_fraction=com_fraction,
-                          opensim_body=reader.get(seg, "segment.opensim_body", str, body))
+                          opensim_body=reader.get(seg, "segment.opensim_body", str, body),
+                          exact_axis=_exact_axis(reader, seg, kind))
 
     imu = _imu(reader, reader.table("imu"))
     filters = reader.table("filters", required=False)
@@ -551,6 +561,20 @@ def sensor_docs(doc: dict, where: Path) -> dict[str, dict]:
         out[name] = {**shared, **{k: v for k, v in entry.items() if k != "name"},
                      "name": f"{study_name} · {name}"}
     return out
+
+
+def _exact_axis(reader: _Reader, seg: dict, kind: str) -> str | None:
+    """``segment.exact_axis``, or the kind's default (Wu et al. 2002); refused for a kind whose
+    frame has one definition."""
+    from imubio.markers import EXACT_AXES
+
+    if kind not in EXACT_AXIS_DEFAULTS:
+        if "exact_axis" in seg:
+            raise StudyError(f"{reader.where}: segment.exact_axis is given, but a {kind!r} frame has one "
+                             f"definition; only a {' or '.join(map(repr, EXACT_AXIS_DEFAULTS))} frame "
+                             "chooses which axis its landmarks fix exactly: remove the key")
+        return None
+    return reader.choice(seg, "segment.exact_axis", EXACT_AXES, EXACT_AXIS_DEFAULTS[kind])
 
 
 def _landmarks(reader: _Reader, seg: dict, kind: str) -> dict:

@@ -72,6 +72,10 @@ SCHEMA: dict[str, dict[str, str]] = {
         "landmarks": "other kinds: a table from role to label (shank: `lateral_malleolus`, `medial_malleolus`, "
                      "`lateral_condyle`, `medial_condyle`; foot: `toe`, `heel`, `fifth_metatarsal`; pelvis: "
                      "`right_asis`, `left_asis`, `right_psis`, `left_psis`)",
+        "exact_axis": "thigh or shank: the axis its landmarks fix exactly, the other made normal to it: "
+                      "`\"long\"` (y, from the distal to the proximal joint centre; the thigh's default) or "
+                      "`\"mediolateral\"` (z, along the epicondyles or malleoli; the shank's default, "
+                      "Wu et al. 2002)",
         "com_fraction": "the COM's distance from the proximal end as a fraction of the length (de Leva 1996)",
         "opensim_body": "the OpenSim body the sensor is exported on (default by kind and side)",
     },

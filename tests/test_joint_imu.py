@@ -70,6 +70,46 @@ def test_knee_markers_and_imus_agree_with_the_true_knee(thigh, by_markers):
         assert imu[0] <= 0.5 and (imu[1:] <= 1.0).all(), (name, imu)
 
 
+def _true_knee_in_long_shank_frames(shank, name):
+    """The twin's true knee angles of trial ``name`` with the shank's frame keeping its long axis
+    exact: the true rotation between the study's frames (truth/shank/<trial>_knee.csv) turned by
+    the constant between the shank's two frames, built from the twin's true landmarks in B."""
+    from imubio import joints, markers
+
+    true = pd.read_csv(KNEE / "truth" / "shank" / f"{name}_knee.csv")
+    lm = {k: np.array(v) for k, v in shank.study.truth()["anatomical_in_B_m"].items()}
+    R_B_L, _ = markers.shank_frame(lm["LM"], lm["MM"], lm["LTC"], lm["MTC"], "right", exact_axis="long")
+    R_Bp_B = joints.joint_rotation(true[["flexion_deg", "adduction_deg", "internal_rotation_deg"]].to_numpy(),
+                                   "knee", "right")
+    thigh_frame = np.broadcast_to(np.eye(3), R_Bp_B.shape)
+    return true["time_s"].to_numpy(), joints.joint_angles(thigh_frame, R_Bp_B @ R_B_L, "knee", "right"), true
+
+
+def test_a_shank_keeping_its_long_axis_meets_the_goals_against_its_own_truth(thigh, by_markers):
+    # a lab defining the shank by its long axis (y from the ankle to the knee centre, z made
+    # normal): the twin's malleoli differ 12 mm in height, so its adduction truth moves by ~9.5°;
+    # IMUs and markers follow the chosen frames and meet the goals against that truth
+    import dataclasses
+
+    study = load_study(KNEE / "study_shank.toml")
+    study = dataclasses.replace(study, segment=dataclasses.replace(study.segment, exact_axis="long"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        long_shank = pipeline.run(study)
+    trials = joint_imu.compare_joint(thigh, long_shank, heading="markers")
+    for name in _natural(thigh):
+        t = trials[name]
+        time, ref, isb = _true_knee_in_long_shank_frames(long_shank, name)
+        assert np.allclose(time, t.time)
+        moved = np.abs(ref[:, 1] - isb["adduction_deg"].to_numpy())
+        assert 8.0 < np.median(moved) < 11.0, np.median(moved)           # the conventions differ
+        ref = ref[t.used]
+        mk = np.sqrt(np.mean((t.angles_markers[t.used] - ref) ** 2, axis=0))
+        imu = np.sqrt(np.mean((t.angles_imu[t.used] - ref) ** 2, axis=0))
+        assert (mk < 0.2).all(), (name, mk)
+        assert imu[0] <= KNEE_GOALS_DEG["flexion"] and (imu[1:] <= 1.0).all(), (name, imu)
+
+
 def test_parallel_axes_heading_costs_the_seated_rotation(thigh, shank, by_markers):
     # without markers the start's knee rotation is taken as zero: the rotation's error is
     # then about that seated rotation, and far above the markers' heading's

@@ -282,6 +282,50 @@ def test_shank_frame_gives_the_known_rotation_on_both_sides():
     np.testing.assert_allclose(R_l[:, 0], _mirror(R0[:, 0]), atol=1e-12)
 
 
+# malleoli 12 mm apart in height over 72 mm across, the long axis vertical: the ISB shank's z
+# follows the malleolar line, a long-axis shank's y the ankle-to-knee line
+_TILTED_SHANK = {"lm": [0.0, 0.006, 0.036], "mm": [0.0, -0.006, -0.036],
+                 "lc": [0.0, 0.40, 0.045], "mc": [0.0, 0.40, -0.045]}
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_shank_conventions_differ_by_the_malleoli_tilt_and_keep_their_axis(side):
+    R = _Rotation.from_euler("xyz", [10, 75, -30], degrees=True).as_matrix()
+    lay = {k: (_mirror(v) if side == "left" else np.asarray(v, float)) for k, v in _TILTED_SHANK.items()}
+    lab = {k: R @ v + [0.2, -0.1, 0.3] for k, v in lay.items()}
+    args = (lab["lm"], lab["mm"], lab["lc"], lab["mc"], side)
+    R_ml, im_ml = shank_frame(*args)
+    R_long, im_long = shank_frame(*args, exact_axis="long")
+    np.testing.assert_allclose(im_long, im_ml, atol=1e-15)             # the origin is the same
+    for frame in (R_ml, R_long):
+        np.testing.assert_allclose(frame.T @ frame, np.eye(3), atol=1e-12)
+        assert np.linalg.det(frame) == pytest.approx(1.0)
+    # each keeps its axis exactly: z along the malleoli, or y from IM to IC
+    sign = 1.0 if side == "right" else -1.0
+    ml = sign * (lab["lm"] - lab["mm"])
+    long = 0.5 * (lab["lc"] + lab["mc"]) - 0.5 * (lab["lm"] + lab["mm"])
+    np.testing.assert_allclose(R_ml[:, 2], ml / np.linalg.norm(ml), atol=1e-12)
+    np.testing.assert_allclose(R_long[:, 1], long / np.linalg.norm(long), atol=1e-12)
+    # x (normal to the torsional plane) is shared; between them a turn about it of the tilt
+    R_ml_long = R_ml.T @ R_long
+    np.testing.assert_allclose(R_ml_long[:, 0], [1.0, 0.0, 0.0], atol=1e-12)
+    tilt = np.degrees(np.arctan2(R_ml_long[2, 1], R_ml_long[1, 1]))
+    assert abs(tilt) == pytest.approx(np.degrees(np.arctan(12 / 72)), abs=1e-9)   # 9.46°
+
+
+def test_thigh_conventions_keep_their_axis():
+    gt, lfe, mfe = np.array([0.0, 0.0, 0.9]), np.array([0.05, 0.01, 0.5]), np.array([-0.05, -0.01, 0.5])
+    R_long, com = segment_frame(gt, lfe, mfe)
+    R_ml, com_ml = segment_frame(gt, lfe, mfe, exact_axis="mediolateral")
+    np.testing.assert_allclose(com_ml, com, atol=1e-15)
+    knee = 0.5 * (lfe + mfe)
+    np.testing.assert_allclose(R_long[:, 1], (gt - knee) / np.linalg.norm(gt - knee), atol=1e-12)
+    np.testing.assert_allclose(R_ml[:, 2], (lfe - mfe) / np.linalg.norm(lfe - mfe), atol=1e-12)
+    np.testing.assert_allclose(R_ml.T @ R_ml, np.eye(3), atol=1e-12)
+    with pytest.raises(ImubioError, match="exact_axis = 'lateral'; expected one of 'long', 'mediolateral'"):
+        segment_frame(gt, lfe, mfe, exact_axis="lateral")
+
+
 def test_pelvis_frame_gives_the_known_rotation():
     asis_r, asis_l = np.array([0.0, 0.0, 0.12]), np.array([0.0, 0.0, -0.12])
     psis_r, psis_l = np.array([-0.15, 0.0, 0.045]), np.array([-0.15, 0.0, -0.045])

@@ -48,6 +48,8 @@ def test_study_path_from_environment(monkeypatch, tmp_path):
     (lambda t: t.replace("max_gap_s = 0.1", "marker_cutoff_hz = -6\nmax_gap_s = 0.1"),
      "filters.marker_cutoff_hz is -6"),
     (lambda t: t.replace('com_fraction = 0.4095', 'com_fraction = 4.095'), "com_fraction is 4.095"),
+    (lambda t: t.replace('com_fraction = 0.4095', 'com_fraction = 0.4095\nexact_axis = "lateral"'),
+     "segment.exact_axis is 'lateral'; it must be one of 'long', 'mediolateral'"),
     (lambda t: t.replace('lever_arm_B = [', 'lever_arm_B = [1.0, '), "imu.lever_arm_B"),
     (lambda t: t + "\n[broken", "is not valid TOML"),
 ])
@@ -55,6 +57,23 @@ def test_load_study_bad_value_is_named(tmp_path, edit, message):
     path = _write(tmp_path, edit(DEFAULT_TEXT))
     with pytest.raises(StudyError, match=message.replace("[", r"\[").replace("]", r"\]")):
         load_study(path)
+
+
+def test_exact_axis_defaults_to_wu_and_is_a_thigh_or_shank_key(tmp_path):
+    assert load_study().segment.exact_axis == "long"                    # the thigh keeps its long axis
+    chosen = _write(tmp_path, DEFAULT_TEXT.replace('com_fraction = 0.4095', 'com_fraction = 0.4095\n'
+                                                   'exact_axis = "mediolateral"'))
+    assert load_study(chosen).segment.exact_axis == "mediolateral"
+    foot = Path(__file__).resolve().parents[1] / "data" / "real" / "gaitmap" / "study_left_foot.toml"
+    assert load_study(foot).segment.exact_axis is None
+    text = foot.read_text().replace("[segment]", '[segment]\nexact_axis = "long"', 1)
+    folder = tmp_path / "foot"
+    folder.mkdir()
+    for item in foot.parent.iterdir():
+        (folder / item.name).symlink_to(item)
+    (folder / "study.toml").write_text(text)
+    with pytest.raises(StudyError, match=r"segment.exact_axis is given, but a 'foot' frame has one definition"):
+        load_study(folder / "study.toml")
 
 
 def test_load_study_too_few_poses(tmp_path):
