@@ -22,6 +22,12 @@ from imubio.errors import DegenerateInputError
 EDGE_S = 0.5
 #: The one metrics stage of the static-pose chain: the IMU as compared with the markers.
 STAGE = "compared"
+#: A sample is part of a trial's movement when the markers' |ω_B| exceeds this [°/s] (the
+#: markers', since a clipped gyro reads its rail); the still start of imubio.joint_imu's too.
+MOVING_DPS = 10.0
+#: A trial whose metrics cover less of its movement than this fraction is warned about and,
+#: where asked (:func:`pooled_metrics`), left out of the pooled numbers.
+MIN_MOVEMENT_COVERAGE = 0.5
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,35 @@ class TrialComparison:
         deg = np.degrees(1.0)
         yield "omega_B", self.omega_imu_B[self.used] * deg, self.omega_markers_B[self.used] * deg, "deg/s"
         yield "f_com_B", self.f_imu_B[self.used], self.f_markers_B[self.used], "m/s^2"
+
+    @property
+    def moving(self) -> np.ndarray:
+        """bool (N,): the samples where the markers' |ω_B| exceeds :data:`MOVING_DPS`."""
+        with np.errstate(invalid="ignore"):
+            return np.degrees(np.linalg.norm(self.omega_markers_B, axis=1)) > MOVING_DPS
+
+    @property
+    def movement_coverage(self) -> float:
+        """The fraction of the movement's samples (:attr:`moving`) that enter the metrics;
+        NaN when the trial never moves. Clipping with its guard band, or marker gaps, over
+        the movement leave metrics of the still parts only: this says how much they cover."""
+        moving = self.moving
+        return float((moving & self.used).sum() / moving.sum()) if moving.any() else float("nan")
+
+    def coverage_warning(self, min_coverage: float = MIN_MOVEMENT_COVERAGE) -> str | None:
+        """The text ``results.json`` warns with when the metrics cover less than ``min_coverage``
+        of the movement (None otherwise): how much, what removed the rest, what to do."""
+        coverage = self.movement_coverage
+        if not coverage < min_coverage:
+            return None
+        moving = self.moving
+        kept, clipped = int((moving & self.used).sum()), int((moving & self.excluded).sum())
+        other = int(moving.sum()) - kept - clipped
+        return (f"trial {self.name!r}: its metrics cover {coverage:.0%} of the movement ({kept} of "
+                f"{int(moving.sum())} samples above {MOVING_DPS:g} °/s; {clipped} saturated or in a guard band, "
+                f"{other} at an edge or in a marker gap): they describe the still "
+                "parts, not the movement, and the trial is left out of the pooled numbers. Record it with a gyro of "
+                "a wider range (and give imu.gyro_rails), or leave it out of sit_to_stand.files")
 
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per axis: ω in °/s, specific force in m/s²."""
@@ -109,11 +144,28 @@ def compare_trial(mk, ik, delay_gyro_s: float,
                            f_m, used, ik.saturated, ik.excluded)
 
 
-def pooled_metrics(comparisons: dict[str, TrialComparison]) -> pd.DataFrame:
+def covering(comparisons: dict[str, TrialComparison], min_coverage: float = MIN_MOVEMENT_COVERAGE
+             ) -> dict[str, TrialComparison]:
+    """The trials whose metrics cover at least ``min_coverage`` of their movement
+    (:attr:`TrialComparison.movement_coverage`; a trial that never moves has nothing to miss)."""
+    return {n: c for n, c in comparisons.items() if not c.movement_coverage < min_coverage}
+
+
+def pooled_metrics(comparisons: dict[str, TrialComparison], *, min_coverage: float | None = None
+                   ) -> pd.DataFrame:
     """RMSE and Pearson r over every trial and all three axes together.
 
-    ω in °/s, specific force in m/s². This is the figure the goals are stated for.
+    ω in °/s, specific force in m/s². This is the figure the goals are stated for. With
+    ``min_coverage`` (e.g. :data:`MIN_MOVEMENT_COVERAGE`), the trials whose metrics cover less
+    of their movement are left out (:func:`covering`); by default every trial is pooled.
     """
+    if min_coverage is not None:
+        kept = covering(comparisons, min_coverage)
+        if not kept:
+            raise DegenerateInputError(
+                f"no trial's metrics cover {min_coverage:.0%} of its movement (the gyro clipped, or the markers "
+                "have gaps, over every movement); nothing to pool. Pool without min_coverage to see the still parts")
+        comparisons = kept
     rows = {}
     for per_trial in zip(*(c.pairs() for c in comparisons.values())):
         quantity, unit = per_trial[0][0], per_trial[0][3]

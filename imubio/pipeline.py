@@ -646,9 +646,15 @@ class StudyResult(ChainResult):
         """RMSE and Pearson r per trial and axis (one row each; see ``TrialComparison.metrics``)."""
         return pd.concat([c.metrics() for c in self.comparisons.values()], ignore_index=True)
 
-    def pooled_metrics(self) -> pd.DataFrame:
-        """RMSE and r over every trial and axis together (:func:`pooled_metrics`)."""
-        return pooled_metrics(self.comparisons)
+    def pooled_metrics(self, *, min_coverage: float | None = None) -> pd.DataFrame:
+        """RMSE and r over every trial and axis together (:func:`pooled_metrics`); with
+        ``min_coverage``, over the trials whose metrics cover that much of their movement."""
+        return pooled_metrics(self.comparisons, min_coverage=min_coverage)
+
+    def movement_coverage(self) -> dict[str, float]:
+        """Per trial, the fraction of its movement its metrics cover
+        (:attr:`imubio.comparison.TrialComparison.movement_coverage`)."""
+        return {name: c.movement_coverage for name, c in self.comparisons.items()}
 
     def trial_figures(self) -> dict[str, dict]:
         """Per trial: ``TrialComparison.figures`` and the gyro's delay (the study's) [s]."""

@@ -103,7 +103,7 @@ def relative_text(text: str, folder: Path) -> str:
     return text
 
 
-def study_results(result: ChainResult) -> dict:
+def study_results(result: ChainResult, *, movement_coverage: bool = False) -> dict:
     """The ``results.json`` content of either chain's result (module notes for the frames).
 
     Every document has ``format``, ``format_version``, ``alignment`` (``"static_poses"`` or
@@ -126,6 +126,12 @@ def study_results(result: ChainResult) -> dict:
     ``stages`` (as shipped, aligned, bias removed, low-pass: RMSE per axis and of |ω|
     [°/s], r, samples); its headline figures are the low-pass stage's.
 
+    With ``movement_coverage`` (the static-pose chain; off by default, which keeps the committed
+    ``notebooks/results.json`` as it is), each trial also carries ``movement_coverage`` (the
+    fraction of its movement its metrics cover), ``warnings`` name each trial below
+    :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE`, and ``pooled`` is over the other trials
+    (``pooled["trials"]`` lists them).
+
     Examples
     --------
     >>> from imubio.study import load_study
@@ -138,11 +144,34 @@ def study_results(result: ChainResult) -> dict:
     study = result.study
     path = getattr(study, "path", None)
     folder = Path(path).parent if path else Path.cwd()
-    return {"format": FORMAT, "format_version": FORMAT_VERSION, "alignment": result.alignment,
-            "study": study.name, "study_file": Path(path).name if path else None,
-            "frames": FRAMES, "imu_units": study.imu.units, **result.study_figures(),
-            "trials": result.trial_figures(),
-            "warnings": [relative_text(w, folder) for w in result.warnings]}
+    doc = {"format": FORMAT, "format_version": FORMAT_VERSION, "alignment": result.alignment,
+           "study": study.name, "study_file": Path(path).name if path else None,
+           "frames": FRAMES, "imu_units": study.imu.units, **result.study_figures(),
+           "trials": result.trial_figures(),
+           "warnings": [relative_text(w, folder) for w in result.warnings]}
+    if movement_coverage and hasattr(result, "movement_coverage"):
+        _add_movement_coverage(result, doc)
+    return doc
+
+
+def _add_movement_coverage(result, doc: dict) -> None:
+    """Each trial's movement coverage, a warning for each below the floor, and the pooled
+    metrics over the trials that cover enough (``study_results(movement_coverage=True)``)."""
+    from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
+
+    for name, c in result.comparisons.items():
+        doc["trials"][name]["movement_coverage"] = c.movement_coverage
+        text = c.coverage_warning()
+        if text is not None:
+            doc["warnings"].append(text)
+    kept = covering(result.comparisons)
+    if not kept or len(kept) == len(result.comparisons):
+        doc["pooled"]["trials"] = list(result.comparisons) if kept else []
+        return
+    pooled = result.pooled_metrics(min_coverage=MIN_MOVEMENT_COVERAGE)
+    doc["pooled"] = {"omega_B_rmse_deg_s": pooled.loc["omega_B", "rmse"], "omega_B_r": pooled.loc["omega_B", "r"],
+                     "f_com_B_rmse_m_s2": pooled.loc["f_com_B", "rmse"], "f_com_B_r": pooled.loc["f_com_B", "r"],
+                     "samples_compared": int(pooled.loc["omega_B", "n"] // 3), "trials": list(kept)}
 
 
 def session_results(session, chains: dict, joint_trials: dict | None = None) -> dict:

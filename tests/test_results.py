@@ -115,3 +115,56 @@ def test_committed_results_compare_fails_on_a_physical_change(doc):
     moved = json.loads(json.dumps(doc))
     moved["truth_errors"]["saturated_missed_samples"] += 1
     assert not all(d.within for d in reproducibility.compare(committed, moved))
+
+
+def _comparison(name, excluded_moving: float):
+    """A trial of 1000 samples moving at 30 °/s over samples 400–599, the gyro's metrics losing
+    the first ``excluded_moving`` of that movement to a rail and its guard band."""
+    from imubio.comparison import TrialComparison
+
+    n = 1000
+    omega = np.zeros((n, 3))
+    omega[400:600, 2] = np.radians(30.0)
+    excluded = np.zeros(n, bool)
+    excluded[400:400 + int(200 * excluded_moving)] = True
+    used = ~excluded
+    noisy = omega + np.radians(0.5) * np.random.default_rng(len(name)).standard_normal((n, 3))
+    f = np.tile([0.0, 9.81, 0.0], (n, 1))
+    return TrialComparison(name, np.arange(n) / 100.0, noisy, omega, f, f, used, excluded, excluded)
+
+
+def test_movement_coverage_says_what_the_metrics_cover_and_leaves_the_rest_out_of_the_pool():
+    from imubio.comparison import covering, pooled_metrics
+    from imubio.errors import DegenerateInputError
+
+    full, clipped = _comparison("rise", 0.0), _comparison("fast", 0.8)
+    assert full.movement_coverage == 1.0 and clipped.movement_coverage == pytest.approx(0.2)
+    assert full.coverage_warning() is None
+    assert clipped.coverage_warning() == (
+        "trial 'fast': its metrics cover 20% of the movement (40 of 200 samples above 10 °/s; 160 saturated or "
+        "in a guard band, 0 at an edge or in a marker gap): they describe the still parts, not the movement, and "
+        "the trial is left out of the pooled numbers. Record it with a gyro of a wider range (and give "
+        "imu.gyro_rails), or leave it out of sit_to_stand.files")
+    both = {"rise": full, "fast": clipped}
+    assert list(covering(both)) == ["rise"]
+    # by default every trial is pooled (today's numbers); asked, the uncovered one is left out
+    assert pooled_metrics(both).loc["omega_B", "n"] == 3 * int(full.used.sum() + clipped.used.sum())
+    assert pooled_metrics(both, min_coverage=0.5).equals(pooled_metrics({"rise": full}))
+    with pytest.raises(DegenerateInputError, match="no trial's metrics cover 50% of its movement"):
+        pooled_metrics({"fast": clipped}, min_coverage=0.5)
+
+
+def test_the_twins_clipped_fast_rise_covers_a_tenth_of_its_movement(result, doc):
+    coverage = result.movement_coverage()
+    assert coverage["sts_fast_1"] < 0.2 and all(v == 1.0 for n, v in coverage.items() if n != "sts_fast_1")
+    # results.json as committed: no coverage, every trial pooled
+    assert "movement_coverage" not in doc["trials"]["sts_fast_1"] and "trials" not in doc["pooled"]
+    covered = json.loads(results.dumps(results.study_results(result, movement_coverage=True)))
+    assert covered["trials"]["sts_fast_1"]["movement_coverage"] == pytest.approx(coverage["sts_fast_1"], rel=1e-5)
+    assert covered["pooled"]["trials"] == [n for n in doc["trials"] if n != "sts_fast_1"]
+    natural = result.pooled_metrics(min_coverage=0.5)
+    assert covered["pooled"]["omega_B_rmse_deg_s"] == pytest.approx(natural.loc["omega_B", "rmse"], rel=1e-5)
+    assert any(w.startswith("trial 'sts_fast_1': its metrics cover 10% of the movement") for w in covered["warnings"])
+    assert "movement_coverage" in results.trials_table(covered)
+    assert {k: v for k, v in covered.items() if k not in ("trials", "pooled", "warnings")} == {
+        k: v for k, v in doc.items() if k not in ("trials", "pooled", "warnings")}
