@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from imubio import joints, metrics, rotations, signals
-from imubio.errors import AnatomyWarning, DegenerateInputError, StudyError
+from imubio.errors import AnatomyWarning, DataQualityWarning, DegenerateInputError, StudyError
 from imubio.orientation import heading_offset, orientation_vqf, remove_heading_offset
 
 __all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "compare_joint_trial",
@@ -300,8 +300,10 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
                              f"{', '.join(res.trial_names)}. The two studies must name the same trials")
     side_p, side_d = proximal.study.segment.side, distal.study.segment.side
     if side_p != side_d:
-        raise StudyError(f"the proximal study's segment is on the {side_p} side and the distal one's "
-                         f"on the {side_d}; a joint joins two segments of one side")
+        raise StudyError(f"the proximal study's segment ({proximal.study.segment.name}, {proximal.study.path}) is "
+                         f"on the {side_p} side and the distal one's ({distal.study.segment.name}, "
+                         f"{distal.study.path}) on the {side_d}; a joint joins two segments of one side: correct "
+                         "segment.side of the wrong one, or compare the studies of one leg")
     time, _, R_G_Bp = proximal.segment_pose(name)
     time_d, _, R_G_Bd = distal.segment_pose(name)
     if len(time_d) != len(time) or not np.allclose(time_d, time, atol=1e-9):
@@ -384,8 +386,37 @@ def compare_session(session, chains: dict, *, heading: str = "markers", offline:
                 "is a study of one sensor; joint angles need two sensors listed as [[sensors]] and a "
                 "[[joints]] between them")
         raise StudyError(f"{session.path}: {what} (docs/sessions.md); notebook 09 compares joints")
-    return {j.name: compare_joint(chains[j.proximal], chains[j.distal], joint=j.joint, heading=heading,
-                                  offline=offline) for j in session.joints}
+    return {j.name: _session_joint(j, chains, heading=heading, offline=offline) for j in session.joints}
+
+
+def _session_joint(spec, chains: dict, *, heading: str, offline: bool) -> dict[str, JointTrial]:
+    """One joint of a session on every trial either sensor has: a trial one sensor lacks, or one
+    that cannot be compared (no still start, too few samples), is warned about by name and left
+    out, and the other trials are compared; an error only when no trial is left."""
+    proximal, distal = chains[spec.proximal], chains[spec.distal]
+    names = list(dict.fromkeys([*proximal.trial_names, *distal.trial_names]))
+    trials, lost = {}, []
+    for name in names:
+        lacking = [s for s in (spec.proximal, spec.distal) if name not in chains[s].trial_names]
+        if lacking:
+            has = spec.distal if lacking[0] == spec.proximal else spec.proximal
+            lost.append(f"trial {name!r} has no result from sensor {lacking[0]!r} (only from {has!r})")
+            warnings.warn(f"{spec.name}: trial {name!r} has no result from sensor {lacking[0]!r}, only from "
+                          f"{has!r}: its {spec.joint} angles are not compared, the other trials' are. Record the "
+                          f"trial with both sensors, or see why sensor {lacking[0]!r}'s chain left it out",
+                          DataQualityWarning, stacklevel=3)
+            continue
+        try:
+            trials[name] = compare_joint_trial(proximal, distal, name, joint=spec.joint, heading=heading,
+                                               offline=offline)
+        except DegenerateInputError as err:
+            lost.append(str(err))
+            warnings.warn(f"{spec.name} (sensors {spec.proximal!r} and {spec.distal!r}): {err}; this trial's "
+                          f"{spec.joint} angles are left out, the other trials' are compared",
+                          DataQualityWarning, stacklevel=3)
+    if not trials:
+        raise DegenerateInputError(f"{spec.name}: no trial could be compared: {'; '.join(lost)}")
+    return trials
 
 
 def angles_table(trial: JointTrial) -> pd.DataFrame:

@@ -44,7 +44,7 @@ from concurrent.futures import ALL_COMPLETED, FIRST_EXCEPTION, Future, wait
 from pathlib import Path
 
 from imubio import suite
-from imubio.errors import ImubioError
+from imubio.errors import ImubioError, LabelError
 from imubio.run_folders import (  # noqa: F401 (the run folder's rules; cohort and tests import them here too)
     RUN_MANIFEST,
     RUN_MARKER,
@@ -717,6 +717,10 @@ def _run_session(session, out: Path, *, jobs, progress, html, notebooks, folder,
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore")  # kept in the result; the notebooks show them
                         chains[name] = chain_cache.compute(study, caches[name], progress=progress)
+                except LabelError as err:       # a trial's file without this sensor's labels
+                    raise RunError(f"sensor {name!r}: {err}. A session's trials are recorded with every "
+                                   f"sensor: correct sensor {name!r}'s labels, or leave the trial whose file "
+                                   "lacks them out of sit_to_stand.files") from None
                 except ImubioError as err:
                     raise RunError(f"sensor {name!r}: {err}") from None
             compared, joint_notes = {}, []

@@ -128,8 +128,12 @@ def _joints(entries, where: Path, studies: dict[str, Study]) -> tuple[JointSpec,
                                  f"({seg.name}); name the sensor on the {want} as {end}")
             ends[end] = seg
         if ends["proximal"].side != ends["distal"].side:
+            p, d = entry["proximal"], entry["distal"]
             raise StudyError(f"{where}: the {kind} of [[joints]] joins a {ends['proximal'].side} and a "
-                             f"{ends['distal'].side} segment; a joint joins two segments of one side")
+                             f"{ends['distal'].side} segment (sensor {p!r}: {ends['proximal'].name}, "
+                             f"{ends['proximal'].side}; sensor {d!r}: {ends['distal'].name}, {ends['distal'].side}); "
+                             "a joint joins two segments of one side: correct [sensors.segment] side of the "
+                             "wrong one, or join the sensors of one leg")
         name = entry.get("name", f"{ends['proximal'].side} {kind}")
         if not isinstance(name, str) or not name or name in {j.name for j in out}:
             raise StudyError(f"{where}: joint {i} of [[joints]] has the name {name!r}, empty or "

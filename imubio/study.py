@@ -597,7 +597,8 @@ def _landmarks(reader: _Reader, seg: dict, kind: str) -> dict:
         if not isinstance(value, str) or not value:
             where_key = f"segment.{role}" if kind == "thigh" else f"segment.landmarks.{role}"
             raise StudyError(f"{reader.where}: {where_key} is missing; a {kind!r} frame is built "
-                             f"from the markers {list(roles)} (docs/frames.md)")
+                             f"from the markers {list(roles)} whichever axis it keeps exact "
+                             f"(segment.exact_axis): give {where_key} = \"<its label>\" (docs/frames.md)")
         out[role] = value
     return out
 

@@ -229,3 +229,85 @@ def test_a_shank_with_its_condyles_and_malleoli_swapped_is_named(tmp_path, thigh
         swapped = pipeline.run(load_study(tmp_path / "study_shank.toml"))
     with pytest.warns(AnatomyWarning, match="landmarks are swapped .*condyles and malleoli"):
         joint_imu.compare_joint(thigh, swapped)
+
+
+class _Partial:
+    """A chain result seen through a lab's mishaps: some trials missing, or the IMU at a lower rate
+    (every ``step``-th sample), everything else the result's own."""
+
+    def __init__(self, result, *, drop=(), step=1):
+        self._result, self._drop, self._step = result, set(drop), step
+
+    def __getattr__(self, attr):
+        return getattr(self._result, attr)
+
+    @property
+    def trial_names(self):
+        return [n for n in self._result.trial_names if n not in self._drop]
+
+    def imu_in_si(self, name):
+        time, fs, omega_S, f_S = self._result.imu_in_si(name)
+        k = self._step
+        return time[::k], fs / k, omega_S[::k], f_S[::k]
+
+
+def _session_of(thigh, shank):
+    from imubio.session import JointSpec, Session
+
+    return Session(KNEE / "study_knee.toml", "knee", {"thigh": thigh.study, "shank": shank.study},
+                   (JointSpec("right knee", "knee", "thigh", "shank"),), listed=True)
+
+
+def test_sensors_at_different_rates_give_the_same_knee(thigh, shank, by_markers):
+    # the shank's IMU at 250 Hz beside the thigh's 500 Hz: each is resampled onto the markers
+    slow = joint_imu.compare_joint(thigh, _Partial(shank, step=2), heading="markers")
+    for name in _natural(thigh):
+        got, ref = slow[name].metrics(), by_markers[name].metrics()
+        for angle, goal in KNEE_GOALS_DEG.items():
+            assert got[f"{angle}_rmse_deg"] <= goal, (name, angle, got)
+            assert abs(got[f"{angle}_rmse_deg"] - ref[f"{angle}_rmse_deg"]) < 0.1, (name, angle)
+
+
+def test_a_trial_one_sensor_lacks_is_named_and_the_others_are_compared(thigh, shank):
+    from imubio.errors import DataQualityWarning
+
+    session = _session_of(thigh, shank)
+    chains = {"thigh": thigh, "shank": _Partial(shank, drop={"sts_fast_1"})}
+    with pytest.warns(DataQualityWarning, match=r"right knee: trial 'sts_fast_1' has no result from sensor "
+                                                r"'shank', only from 'thigh': its knee angles are not compared"):
+        compared = joint_imu.compare_session(session, chains)
+    assert list(compared["right knee"]) == [n for n in thigh.trial_names if n != "sts_fast_1"]
+    # a trial that cannot be compared (here: it moves at once) is named; the rest are kept
+    original = joint_imu.compare_joint_trial
+
+    def compare(p, d, name, **kw):
+        if name == "sts_natural_2":
+            _raise_still(name)
+        return original(p, d, name, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(joint_imu, "compare_joint_trial", compare)
+        with pytest.warns(DataQualityWarning, match=r"right knee \(sensors 'thigh' and 'shank'\): trial "
+                                                    r"'sts_natural_2': the segments are still for only"):
+            compared = joint_imu.compare_session(session, {"thigh": thigh, "shank": shank})
+        assert "sts_natural_2" not in compared["right knee"] and len(compared["right knee"]) == 3
+        mp.setattr(joint_imu, "compare_joint_trial", lambda p, d, name, **kw: _raise_still(name))
+        with pytest.raises(DegenerateInputError, match="right knee: no trial could be compared"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                joint_imu.compare_session(session, {"thigh": thigh, "shank": shank})
+
+
+def _raise_still(name):
+    time = np.arange(100) / 100.0
+    joint_imu.still_start(time, np.full((100, 2), 50.0), name)
+
+
+def test_two_studies_of_two_sides_are_named_with_what_to_do(thigh, shank):
+    import dataclasses
+
+    left = _Partial(shank)
+    left.study = dataclasses.replace(shank.study, segment=dataclasses.replace(shank.study.segment, side="left"))
+    with pytest.raises(StudyError, match=r"\(right shank, .*study_shank.toml\) on the left; a joint joins two "
+                                         r"segments of one side: correct segment.side of the wrong one"):
+        joint_imu.compare_joint_trial(thigh, left, thigh.trial_names[0])

@@ -108,7 +108,8 @@ def _session_file(tmp_path) -> Path:
     (lambda b: b.replace('joint = "knee"', 'joint = "elbow"'), r"joint = 'elbow'; it must be one of 'hip', 'knee'"),
     (lambda b: b.replace('side = "right"\nkind', 'side = "left"\nkind').replace(
         'kind = "shank"\nside = "right"', 'kind = "shank"\nside = "left"'),
-     r"joins a right and a left segment"),
+     r"joins a right and a left segment \(sensor 'thigh': right thigh, right; sensor 'shank': right shank, left\); "
+     r"a joint joins two segments of one side: correct \[sensors.segment\] side of the wrong one"),
 ])
 def test_a_wrong_session_file_says_what_and_whose(tmp_path, edit, message):
     path = _session_file(tmp_path)
@@ -210,7 +211,7 @@ def test_gaitmap_both_feet_in_one_study_and_one_run(tmp_path):
 def test_a_sensor_whose_markers_are_missing_is_named_in_the_run_error(tmp_path):
     path = _session_file(tmp_path)
     path.write_text(path.read_text().replace('"RSC4"', '"RSC9"'))
-    with pytest.raises(RunError, match=r"sensor 'shank'.*RSC9"):
+    with pytest.raises(RunError, match=r"sensor 'shank'.*RSC9.*correct sensor 'shank''s labels, or leave the trial"):
         _quiet(run_study, path, tmp_path / "run", progress=False, notebooks=False)
     assert not (tmp_path / "run").exists()
 
