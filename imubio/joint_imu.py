@@ -373,12 +373,17 @@ def peak_flexion_agreement(trials: dict[str, JointTrial]) -> dict[str, float]:
 def compare_session(session, chains: dict, *, heading: str = "markers", offline: bool = False
                     ) -> dict[str, dict[str, JointTrial]]:
     """Every joint of a session (:class:`imubio.session.Session`) on every trial: by joint name,
-    then trial. ``chains`` holds each sensor's chain result by sensor name.
+    then trial. ``chains`` holds each sensor's chain result by sensor name. A trial that one
+    sensor's chain lacks, or that cannot be compared (no still start, too few samples), is left
+    out with a :class:`~imubio.errors.DataQualityWarning` naming the joint, the sensors and the
+    trial; the other trials are compared.
 
     Raises
     ------
     StudyError
         The session lists no joints (a study of one sensor, or sensors without ``[[joints]]``).
+    DegenerateInputError
+        No trial of a joint could be compared (each trial's reason in the message).
     """
     if not session.joints:
         what = (f"lists the sensors {', '.join(session.sensors)} but no [[joints]]; add a [[joints]] "
