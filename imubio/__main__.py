@@ -128,7 +128,9 @@ def _main(argv: list[str] | None = None) -> int:
                                      "headings agreed, IMUPlacer and IK setup files, the joints as .mot).")
     exp.add_argument("study", help="the study TOML file")
     exp.add_argument("--out", required=True, help="output folder (new, empty, or an earlier export's)")
-    exp.add_argument("--to", choices=("opensim",), default="opensim", help="the target (default opensim)")
+    exp.add_argument("--to", choices=("opensim", "bids"), default="opensim",
+                     help="the target: opensim (default), or bids: a BIDS motion dataset of every trial "
+                          "(the calibrated IMU in each segment frame, the markers; docs/results.md)")
     exp.add_argument("--sensor", default=None, metavar="NAME",
                      help="for a study listing several [[sensors]]: export this sensor's segment alone (by "
                           "default the whole session goes into one OpenSense folder)")
@@ -242,6 +244,16 @@ def _main(argv: list[str] | None = None) -> int:
             from imubio.study import SENSOR_ENV, load_study
 
             session = load_session(args.study)
+            if args.to == "bids":
+                from imubio.bids_export import export_bids
+
+                if args.sensor or args.heading or args.heading_base:
+                    parser.error("--sensor, --heading and --heading-base go with --to opensim; a BIDS export "
+                                 "holds every sensor")
+                written = export_bids(session, args.out, progress=not args.quiet)
+                if not args.quiet:
+                    print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
+                return 0
             one = args.sensor is not None or bool(os.environ.get(SENSOR_ENV)) or not session.listed
             if one and (args.heading or args.heading_base):
                 parser.error("--heading and --heading-base go with a session's export (no --sensor, "

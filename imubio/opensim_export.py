@@ -129,8 +129,8 @@ def segment_orientations(result, name: str, R_O_G: np.ndarray) -> SegmentOrienta
 
 def _inputs(study: Study) -> set[Path]:
     files = {study.path.resolve()}
-    for rec in study.characterisation + study.poses + study.sit_to_stand:
-        for p in (rec.c3d, rec.csv, rec.hdf5, rec.pose, rec.trc, rec.markers_csv):
+    for rec in study.characterisation + study.noise + study.poses + study.sit_to_stand + study.trials:
+        for p in (rec.c3d, rec.csv, rec.hdf5, rec.pose, rec.trc, rec.markers_csv, rec.imu):
             if p is not None:
                 files.add(Path(p).resolve())
     return files
