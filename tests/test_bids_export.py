@@ -86,3 +86,20 @@ def test_the_bids_validator_finds_no_error(exported):
     report = json.loads(run.stdout)
     errors = [i for i in report["issues"]["issues"] if i["severity"] == "error"]
     assert not errors, errors
+
+
+@pytest.mark.slow
+def test_the_knee_sessions_export_validates_with_every_sensor(tmp_path):
+    exe = Path(sys.executable).with_name("bids-validator-deno")
+    if not exe.exists():
+        pytest.skip("bids-validator-deno is not installed")
+    session = load_session(Path(__file__).resolve().parents[1] / "data" / "knee" / "study_knee.toml")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        export_bids(session, tmp_path / "knee")
+    channels = pd.read_csv(next((tmp_path / "knee" / "sub-01" / "motion").glob("*tracksys-imu_run-1_channels.tsv")),
+                           sep="\t", keep_default_na=False)
+    assert set(channels["tracked_point"]) - {"n/a"} == {s.segment.name for s in session.studies.values()}
+    report = json.loads(subprocess.run([exe, str(tmp_path / "knee"), "--json"], capture_output=True, text=True,
+                                       timeout=300).stdout)
+    assert not [i for i in report["issues"]["issues"] if i["severity"] == "error"]
