@@ -31,9 +31,11 @@ from imubio.errors import CSVError, DegenerateGeometryWarning, LabelError, Table
 __all__ = ["Vendor", "VENDORS", "VendorRecording", "read_vendor", "match_vendor"]
 
 G = 9.80665
-#: Units a vendor's file may state for a channel, and the factor to SI.
-_TO_SI = {"m/s^2": 1.0, "m/(s^2)": 1.0, "m/s2": 1.0, "m/s²": 1.0, "g": G,
-          "rad/s": 1.0, "deg/s": np.pi / 180, "dps": np.pi / 180, "°/s": np.pi / 180}
+#: A channel's unit, as imubio names it, and the factor to SI.
+_TO_SI = {"m/s^2": 1.0, "g": G, "rad/s": 1.0, "deg/s": np.pi / 180}
+#: How vendors write those units (after lower-casing and dropping spaces).
+_SPELLINGS = {"m/s^2": "m/s^2", "m/(s^2)": "m/s^2", "m/s2": "m/s^2", "m/s²": "m/s^2", "g": "g",
+              "rad/s": "rad/s", "deg/s": "deg/s", "degs": "deg/s", "dps": "deg/s", "°/s": "deg/s"}
 #: Dropped packets up to this many in a row are filled by linear interpolation (with a
 #: warning); a longer gap stays NaN and the chain refuses it, naming the time.
 MAX_FILLED_PACKETS = 3
@@ -125,14 +127,15 @@ def _key(name: str) -> str:
     return re.sub(r"[^0-9a-z]", "", name.lower())
 
 
+def _unit(text: str) -> str | None:
+    """A unit as a vendor writes it (``G``, ``m/(s^2)``, ``deg/s``) as imubio names it, or None."""
+    return _SPELLINGS.get(text.strip().lower().replace(" ", ""))
+
+
 def _unit_of(name: str) -> str | None:
     """A unit written in a column name's last parentheses: ``ACC X (G)`` → ``"g"``."""
     m = re.search(r"\(([^()]*)\)\s*$", name)
-    if not m:
-        return None
-    unit = m.group(1).strip().lower().replace("°", "deg")
-    return {"g": "g", "deg/s": "deg/s", "degs": "deg/s", "dps": "deg/s", "rad/s": "rad/s",
-            "m/s^2": "m/s^2", "m/s2": "m/s^2", "m/(s^2)": "m/s^2"}.get(unit)
+    return _unit(m.group(1)) if m else None
 
 
 def _stem(name: str) -> str:
@@ -292,12 +295,9 @@ def _numbers(path: Path, df, col: int, name: str, first_line: int) -> np.ndarray
 def _file_unit(path: Path, spec: Vendor, names: list[str], units_rows: list, cols: list[int],
                given: str | None, default: str, what: str) -> str:
     """The unit of a sensor's three columns: what the file states, else the study's, else the vendor's."""
-    stated = {_unit_of(names[c]) for c in cols} - {None}
-    for row in units_rows:
-        for c in cols:
-            if c < len(row) and row[c].strip().lower().replace(" ", "") in _TO_SI:
-                stated.add({"m/(s^2)": "m/s^2", "m/s2": "m/s^2", "dps": "deg/s"}.get(
-                    row[c].strip().lower().replace(" ", ""), row[c].strip().lower().replace(" ", "")))
+    stated = {_unit_of(names[c]) for c in cols}
+    stated |= {_unit(row[c]) for row in units_rows for c in cols if c < len(row)}
+    stated -= {None}
     if len(stated) > 1:
         raise CSVError(f"{path}: the {what} columns state different units {sorted(stated)}")
     if stated:
