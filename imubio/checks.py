@@ -9,10 +9,11 @@ to do, instead of ending in a crash deep inside or in a number that is silently 
 - the IMU's units against its values, and accelerometer and gyro axes that belong together
   (:func:`imu_units`, :func:`turn_axes`);
 - the anatomical labels and ``segment.side`` against the anatomy
-  (:func:`anatomical_markers`) and against the motion of the sit-to-stand trials
-  (:func:`anatomy_from_motion`): in standing the thigh's long axis points up, and in
-  standing up the thigh extends about its medio-lateral axis z_B, which points to the
-  subject's right for both sides (ISB), so ω_z < 0 while the thigh rises;
+  (:func:`anatomical_markers`) and against the motion of the trials
+  (:func:`anatomy_from_motion`), for each segment kind: in standing every segment's long
+  axis points up, and in standing up the thigh extends about its medio-lateral axis z_B,
+  which points to the subject's right for both sides (ISB), so ω_z < 0 while the thigh
+  rises, and the shank comes back from its lean over the feet about +z_B;
 - trials whose data do not move or do not agree as the study's other trials do
   (:func:`dead_channels`, :func:`trial_motion`, :func:`trial_agreement`).
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import warnings
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,6 +33,8 @@ from imubio.study import ImuSpec, SegmentSpec
 
 #: A sit-to-stand moves the thigh's long axis by about 80°; a trial under this does not count.
 MIN_TRIAL_MOTION_DEG = 20.0
+#: A shank leans forward by ~10–20° over the feet in a rise; a trial under this says nothing of its sense.
+MIN_SHANK_MOTION_DEG = 6.0
 #: When standing (the most upright moment of a trial) the thigh's long axis is within this of up.
 UPRIGHT_DEG = 45.0
 #: Epicondyle width over thigh length is about 0.25; above this the labels are not a thigh's.
@@ -330,68 +334,144 @@ def anatomical_markers(segment: SegmentSpec, name: str, proximal: np.ndarray, la
             "label is swapped with a distal one: check these three labels")
 
 
-def anatomy_from_motion(segment: SegmentSpec, marker_trials: dict, up_G: np.ndarray) -> None:
-    """Check ``segment.side`` and the anatomical labels against the sit-to-stand motion.
+@dataclass(frozen=True)
+class _Anatomy:
+    """What a segment kind's frame must show in the trials, and what to check when it does not.
 
-    Per trial that moves the thigh's long axis y_B by at least ``MIN_TRIAL_MOTION_DEG``:
-    at its most upright moment y_B (knee → proximal marker) must be within
-    ``UPRIGHT_DEG`` of up, and the rotation from the most flexed to the most upright
-    moment must be about −z_B (extension; z_B points to the subject's right for either
-    side). A mirrored frame (``side`` wrong, or the two epicondyle labels swapped) turns
-    z_B to the left: the thigh then extends about +z_B. The IMU cannot tell, since R_B_S
-    is calibrated against the same frame; only the anatomy can.
+    ``long_axis`` says what y_B is (superior for every kind, ISB); ``rise_sense`` is the sign
+    of the rotation about z_B (the subject's right, ISB, for either side) from the trial's
+    most inclined to its most upright moment in a sit-to-stand (0: not checked), counted only
+    in trials that move y_B by ``min_motion_deg`` or more.
+    """
+
+    long_axis: str
+    rise_sense: float
+    min_motion_deg: float
+    upside_down: str
+    mirrored: str
+
+
+def _anatomy(seg: SegmentSpec) -> _Anatomy:
+    lab = seg.landmarks
+    if seg.kind == "thigh":
+        return _Anatomy(f"from the knee to segment.proximal = {seg.proximal!r}", -1.0, MIN_TRIAL_MOTION_DEG,
+                        "the anatomical labels are wrong (proximal and distal swapped?)",
+                        f"the labels segment.lateral_distal = {seg.lateral_distal!r} and "
+                        f"segment.medial_distal = {seg.medial_distal!r} are swapped")
+    keys = "segment.landmarks"
+    if seg.kind == "shank":
+        # seated, the knees are over or ahead of the feet, so the shank leans forward and comes
+        # back upright (a rotation about +z_B) as the knee extends; the twin: 14–16° per rise
+        return _Anatomy("from the malleoli's midpoint to the tibial condyles'", +1.0, MIN_SHANK_MOTION_DEG,
+                        f"the condyles and malleoli are swapped ({keys}.lateral_condyle = "
+                        f"{lab['lateral_condyle']!r} and medial_condyle = {lab['medial_condyle']!r} against "
+                        f"lateral_malleolus = {lab['lateral_malleolus']!r} and medial_malleolus = "
+                        f"{lab['medial_malleolus']!r})",
+                        f"the lateral and medial labels are swapped ({keys}.lateral_malleolus = "
+                        f"{lab['lateral_malleolus']!r} with medial_malleolus = {lab['medial_malleolus']!r}, "
+                        f"lateral_condyle = {lab['lateral_condyle']!r} with medial_condyle = "
+                        f"{lab['medial_condyle']!r})")
+    if seg.kind == "foot":
+        # y_B = z_B × x_B is normal to the sole; z_B follows segment.side, so a wrong side turns it down
+        return _Anatomy("the normal to the heel–toe–fifth-metatarsal plane", 0.0, 0.0,
+                        f"segment.side = {seg.side!r} is the wrong side, or {keys}.heel = {lab['heel']!r} and "
+                        f"toe = {lab['toe']!r} are swapped", "")
+    if seg.kind == "pelvis":
+        return _Anatomy("the normal to the plane of the ASISs and the PSISs' midpoint", 0.0, 0.0,
+                        f"the right and left labels are swapped ({keys}.right_asis = {lab['right_asis']!r} "
+                        f"with left_asis = {lab['left_asis']!r}), or the ASISs with the PSISs "
+                        f"(right_psis = {lab['right_psis']!r}, left_psis = {lab['left_psis']!r})", "")
+    return _Anatomy("", 0.0, 0.0, "", "")
+
+
+def _pose_series(trial) -> np.ndarray:
+    """R_G_B of a trial, shape (N, 3, 3), finite frames only: from MarkerKinematics or an array."""
+    R = np.asarray(getattr(trial, "R_G_B", trial), float)
+    return R[np.isfinite(R).all(axis=(1, 2))]
+
+
+def _rise_sense(y: np.ndarray, z: np.ndarray, incl: np.ndarray) -> float:
+    """Cosine between z_B and the axis of the turn from the most inclined to the most upright y_B."""
+    i_flex, i_ext = int(np.argmax(incl)), int(np.argmin(incl))
+    axis = np.cross(y[i_flex], y[i_ext])
+    z_mean = z[i_flex] + z[i_ext]
+    return float(axis @ z_mean / (np.linalg.norm(axis) * np.linalg.norm(z_mean)))
+
+
+def anatomy_from_motion(segment: SegmentSpec, marker_trials: dict, up_G: np.ndarray,
+                        sit_to_stand: bool = True) -> None:
+    """Check ``segment.side`` and the anatomical labels against the trials' motion, per kind.
+
+    In every kind's ISB frame y_B is superior, so at a trial's most upright moment (standing,
+    or a foot flat on the floor) it lies within ``UPRIGHT_DEG`` of up; a frame built from
+    swapped landmarks (a thigh's proximal and distal, a shank's condyles and malleoli, a
+    foot's or pelvis' side) points it down. A thigh checks this in the trials that move it
+    by ``MIN_TRIAL_MOTION_DEG`` (seated, its long axis is horizontal); the others in every trial.
+
+    In a sit-to-stand (``sit_to_stand``) the turn from a trial's most inclined to its most
+    upright moment has a known sense about z_B, which points to the subject's right for
+    either side: −z_B for the thigh (extension), +z_B for the shank (back from its lean over
+    the feet). A mirrored frame (``side`` wrong, or the lateral and medial labels swapped)
+    turns z_B to the left, and the sense with it. The IMU cannot tell, since R_B_S is
+    calibrated against the same frame; only the anatomy can.
+
+    Parameters
+    ----------
+    segment : SegmentSpec
+    marker_trials : dict of str → MarkerKinematics, or of str → ndarray, shape (N, 3, 3)
+        Per trial, the segment frame R_G_B from the markers (NaN frames are skipped).
+    up_G : ndarray, shape (3,) — the lab's up, unit, in G
+    sit_to_stand : bool — the trials are sit-to-stands (else only the long axis is checked)
 
     Warns
     -----
     AnatomyWarning
-        Every trial that moves shows a mirrored frame, or the long axis never points up;
-        names the labels and ``segment.side`` to check.
+        The long axis never points up, or every trial that moves shows a mirrored frame;
+        names the segment, the trials, the labels and ``segment.side`` to check.
+    DataQualityWarning
+        Some trials, not all, turn the other way round (not sit-to-stands of this segment?).
     """
-    seg = segment
-    mirrored, upright, counted = [], [], 0
-    for name, mk in marker_trials.items():
-        R = np.asarray(mk.R_G_B)
-        ok = np.isfinite(R).all(axis=(1, 2))
-        if ok.sum() < 2:
-            continue
-        y, z = R[ok, :, 1], R[ok, :, 2]
-        incl = np.degrees(np.arccos(np.clip(y @ up_G, -1.0, 1.0)))
-        i_flex, i_ext = int(np.argmax(incl)), int(np.argmin(incl))
-        if incl[i_flex] - incl[i_ext] < MIN_TRIAL_MOTION_DEG:
-            continue
-        counted += 1
-        upright.append((name, incl[i_ext]))
-        axis = np.cross(y[i_flex], y[i_ext])
-        z_mean = z[i_flex] + z[i_ext]
-        s = axis @ z_mean / (np.linalg.norm(axis) * np.linalg.norm(z_mean))
-        if s > 0.5:
-            mirrored.append(name)
-    if not counted:
+    seg, spec = segment, _anatomy(segment)
+    if not spec.long_axis:
         return
-    labels = (f"segment.side = {seg.side!r}, segment.lateral_distal = {seg.lateral_distal!r}, "
-              f"segment.medial_distal = {seg.medial_distal!r}")
-    if all(a > UPRIGHT_DEG for _, a in upright):
-        worst = min(a for _, a in upright)
+    upright, senses = {}, {}
+    for name, trial in marker_trials.items():
+        R = _pose_series(trial)
+        if len(R) < 2:
+            continue
+        y, z = R[:, :, 1], R[:, :, 2]
+        incl = np.degrees(np.arccos(np.clip(y @ up_G, -1.0, 1.0)))
+        moved = float(incl.max() - incl.min())
+        if seg.kind == "thigh" and moved < MIN_TRIAL_MOTION_DEG:
+            continue
+        upright[name] = float(incl.min())
+        if sit_to_stand and spec.rise_sense and moved >= spec.min_motion_deg:
+            senses[name] = spec.rise_sense * _rise_sense(y, z, incl)
+    if not upright:
+        return
+    side = f"segment.side = {seg.side!r}"
+    if all(a > UPRIGHT_DEG for a in upright.values()):
+        closest = ", ".join(f"{n} {a:.0f}°" for n, a in upright.items())
         warnings.warn(
-            f"in no sit-to-stand trial does the thigh's long axis (from the knee to "
-            f"segment.proximal = {seg.proximal!r}) come within {_fmt(worst)}° of up, yet in "
-            "standing it points up: the anatomical labels are wrong (proximal and distal "
-            f"swapped?) or poses.lab_up is not the lab's up; check {labels}. R_B_S and ω_B "
-            "are in a wrong frame", AnatomyWarning, stacklevel=3)
-    if len(mirrored) == counted:
+            f"{seg.name!r} ({seg.kind}): its long axis y_B ({spec.long_axis}) never comes within "
+            f"{UPRIGHT_DEG:g}° of up in any trial (closest: {closest}), yet in standing it points up: {spec.upside_down}, "
+            f"or poses.lab_up is not the lab's up; check these labels and {side}, and rerun. R_B_S and "
+            "ω_B are in a wrong frame", AnatomyWarning, stacklevel=3)
+        return  # upside down, the turn's sense says nothing more
+    mirrored = [n for n, s in senses.items() if s < -0.5]
+    if senses and len(mirrored) == len(senses):
+        turn = "extends about +z_B" if spec.rise_sense < 0 else "comes back upright about −z_B"
         warnings.warn(
-            f"the segment frame is mirrored: in every sit-to-stand trial ({', '.join(mirrored)}) "
-            "the thigh extends about +z_B while standing up, but z_B (ISB) points to the "
-            f"subject's right, about which standing up is a negative rotation. Either "
-            f"segment.side = {seg.side!r} is the wrong side, or the labels "
-            f"segment.lateral_distal = {seg.lateral_distal!r} and segment.medial_distal = "
-            f"{seg.medial_distal!r} are swapped. R_B_S is about 180° off and every ω_B, force "
-            "and figure is in the mirrored frame", AnatomyWarning, stacklevel=3)
+            f"{seg.name!r} ({seg.kind}): the segment frame is mirrored: in every sit-to-stand trial "
+            f"({', '.join(mirrored)}) the {seg.kind} {turn} while standing up, but z_B (ISB) points to the "
+            f"subject's right, about which that turn is {'negative' if spec.rise_sense < 0 else 'positive'}. "
+            f"Either {side} is the wrong side, or {spec.mirrored}; fix it and rerun. R_B_S is about 180° "
+            "off and every ω_B, force and figure is in the mirrored frame", AnatomyWarning, stacklevel=3)
     elif mirrored:
         warnings.warn(
-            f"trial(s) {', '.join(mirrored)} show the thigh extending about +z_B while standing "
-            "up, the study's other trials about −z_B (ISB): are they sit-to-stand trials of "
-            "this thigh?", DataQualityWarning, stacklevel=3)
+            f"trial(s) {', '.join(mirrored)} turn the {seg.name!r} the other way round while standing up "
+            f"than the study's other trials (about z_B, ISB): are they sit-to-stand trials of this "
+            f"{seg.kind}?", DataQualityWarning, stacklevel=3)
 
 
 # ------------------------------------------------------------------------------ trials

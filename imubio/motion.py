@@ -33,7 +33,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
+from imubio import alignment, checks, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
 from imubio.contract import ChainResult, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.study import LANDMARKS, RAW_UNITS, Recording, Study
@@ -596,5 +596,8 @@ def run(study: Study) -> MotionStudyResult:
                          f"common low-pass: {whence}"):
                 if note not in notes:
                     notes.append(note)
+        if study.segment.kind in LANDMARK_ROLES:  # the trials are any motion: only the long axis is checked
+            poses = {n: rotations.matrix_from_quat(s.q_G_B) for n, s in out["segments"].items()}
+            checks.anatomy_from_motion(study.segment, poses, study.lab_up, sit_to_stand=False)
     return MotionStudyResult(study, tuple(notes), **out,
                              warnings=tuple(dict.fromkeys(str(w.message) for w in caught)))

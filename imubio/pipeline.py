@@ -738,8 +738,7 @@ def run(study: Study, progress: bool = False) -> ChainResult:
         for rec in trials:
             marker_trials[rec.name] = marker_kinematics(study, rec, segment_cal, cutoff_hz)
             imu_trials[rec.name] = imu_kinematics(study, rec, sensor_cal, segment_cal, cutoff_hz)
-        if study.segment.kind == "thigh":   # the check reads a thigh's extension
-            checks.anatomy_from_motion(study.segment, marker_trials, segment_cal.up_G)
+        checks.anatomy_from_motion(study.segment, marker_trials, segment_cal.up_G)
         delay_gyro, delay_accel = system_delays(study, marker_trials, imu_trials)
         arm, arm_source = lever_arm(study, marker_trials, imu_trials, delay_accel)
         comparisons = {name: compare_trial(mk, ik, delay_gyro, delay_accel, arm)

@@ -597,3 +597,92 @@ def test_a_unit_on_the_wrong_segment_is_named_with_what_the_chain_warned(tmp_pat
     assert "overlap in time in 4 sit-to-stand trial(s)" in text and "in none does the gyro follow" in text
     assert "another segment" in text and "another unit's" in text and "max_delay_s" in text
     assert "before this, the chain warned:" in text and "eq. 1–5 leave residuals" in text
+
+
+# ------------------------------------------------- issue 32: every segment's anatomy checked
+KNEE = Path(__file__).resolve().parents[1] / "data" / "knee"
+_SHANK_RIGHT = ('lateral_malleolus = "RLM", medial_malleolus = "RMM", lateral_condyle = "RLTC", '
+                'medial_condyle = "RMTC"')
+
+
+def _knee_copy(tmp_path: Path, name: str, edit) -> Path:
+    """The twin's knee session (its C3Ds linked, never copied or written) with the study file ``name``
+    passed through ``edit`` and its ground truth left out (a lab's study has none)."""
+    for c3d in KNEE.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    text = re.sub(r'(?m)^ground_truth = .*$', "", (KNEE / name).read_text())
+    path = tmp_path / name
+    path.write_text(edit(text))
+    return path
+
+
+def _sensor_run(path: Path, sensor: str | None = None):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        pipeline.run(load_study(path, sensor=sensor))
+    return caught
+
+
+@pytest.mark.parametrize("sensor", ["thigh", "shank"])
+def test_knee_session_as_generated_raises_no_anatomy_warning(tmp_path, sensor):
+    caught = _sensor_run(_knee_copy(tmp_path, "study_knee.toml", lambda t: t), sensor)
+    assert not _of(caught, AnatomyWarning) and not _of(caught, DataQualityWarning), caught
+
+
+def test_shank_condyles_and_malleoli_swapped_is_named_by_the_shank_chain(tmp_path):
+    # the shank's y_B then runs from the condyles down to the malleoli: ~160° from up in every trial
+    # (the true shank: 8–10° in standing), where the cut-off is 45°
+    assert _SHANK_RIGHT in (KNEE / "study_shank.toml").read_text()
+    path = _knee_copy(tmp_path, "study_shank.toml", lambda t: t.replace(_SHANK_RIGHT, (
+        'lateral_malleolus = "RLTC", medial_malleolus = "RMTC", lateral_condyle = "RLM", medial_condyle = "RMM"')))
+    (message,) = _of(_sensor_run(path), AnatomyWarning)
+    assert "'right shank' (shank)" in message and "never comes within 45° of up" in message
+    assert "condyles and malleoli are swapped" in message and "'RLTC'" in message and "'RLM'" in message
+    assert "sts_natural_1" in message
+
+
+@pytest.mark.parametrize("which, edit", [
+    ("both sides left", lambda t: t.replace('side = "right"', 'side = "left"')),
+    ("lateral and medial swapped", lambda t: _swap(_swap(t, '"RLM"', '"RMM"'), '"RLTC"', '"RMTC"')),
+])
+def test_mirrored_shank_in_a_knee_session_is_named(tmp_path, which, edit):
+    # mirrored, the shank's x_B and z_B turn round its long axis, which stays up: only the sense of
+    # the turn back from its lean over the feet gives it away (the twin: cosine with +z_B 0.73–0.89
+    # per trial; mirrored −0.73 to −0.89, where the cut-off is −0.5)
+    path = _knee_copy(tmp_path, "study_knee.toml", edit)
+    (message,) = _of(_sensor_run(path, "shank"), AnatomyWarning)
+    assert "'right shank' (shank): the segment frame is mirrored" in message
+    assert "sts_fast_1" in message and "segment.side" in message and "'RLM'" in message
+    if which == "both sides left":  # the thigh says so for itself, as before
+        (thigh,) = _of(_sensor_run(path, "thigh"), AnatomyWarning)
+        assert "'right thigh'" in thigh and "mirrored" in thigh
+
+
+def _frames(yaw_deg: float, tilt_deg: np.ndarray) -> np.ndarray:
+    """ISB frames (x anterior, y up, z right) of a segment facing lab heading ``yaw_deg`` (lab z up),
+    tilted forward by ``tilt_deg`` (shape (N,)) about its z: shape (N, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    face = Rotation.from_euler("z", yaw_deg, degrees=True) * Rotation.from_matrix(
+        [[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # B's x, y, z along lab x, z, −y
+    return (face * Rotation.from_euler("z", -np.asarray(tilt_deg)[:, None], degrees=True)).as_matrix()
+
+
+@pytest.mark.parametrize("kind", ["foot", "pelvis"])
+def test_foot_and_pelvis_upside_down_are_named_and_upright_pass(kind):
+    # a flat foot or an upright pelvis raises nothing; turned over (a foot's side wrong, a pelvis'
+    # right and left ASIS swapped: y_B = z_B × x_B flips with z_B) the warning names the segment
+    from imubio import checks
+    from imubio.study import LANDMARKS, SegmentSpec
+
+    seg = SegmentSpec(name=f"right {kind}", side="right", cluster=(), kind=kind,
+                      landmarks={r: r.upper() for r in LANDMARKS[kind]})
+    tilt = 15.0 * np.sin(np.linspace(0, np.pi, 200))   # a pelvis' lean in a rise, a foot's roll
+    upright = {"walk_1": _frames(30.0, tilt)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        checks.anatomy_from_motion(seg, upright, np.array([0.0, 0.0, 1.0]))
+    over = {n: R @ np.diag([1.0, -1.0, -1.0]) for n, R in upright.items()}
+    with pytest.warns(AnatomyWarning, match=f"'right {kind}' \\({kind}\\): its long axis y_B .* never comes") as w:
+        checks.anatomy_from_motion(seg, over, np.array([0.0, 0.0, 1.0]))
+    assert "walk_1" in str(w[0].message) and ("HEEL" in str(w[0].message) or "RIGHT_ASIS" in str(w[0].message))

@@ -349,3 +349,27 @@ def test_markers_in_the_wrong_length_unit_are_refused(tmp_path, unit, scale, say
     (tmp_path / "study.toml").write_text(text.replace('position_unit = "mm"', f'position_unit = "{unit}"'))
     with pytest.raises(StudyError, match=says):
         pipeline.run(load_study(tmp_path / "study.toml"))
+
+
+@pytest.mark.parametrize("edit", [
+    lambda t: t.replace('side = "left"', 'side = "right"'),
+    lambda t: t.replace('toe = "L_TOE"', 'toe = "@"').replace('heel = "L_FCC"', 'heel = "L_TOE"').replace('"@"', '"L_FCC"'),
+])
+def test_a_foot_turned_over_by_its_side_or_labels_is_named(tmp_path, edit):
+    # gaitmap's left foot, walking: y_B (the sole's normal) within 0.3–1.5° of up in stance, as
+    # recorded; with the side wrong or heel and toe swapped, y_B = z_B × x_B flips, and the foot's
+    # most upright moment is its toe-off pitch upside down (109°), where the cut-off is 45°
+    from imubio.errors import AnatomyWarning
+
+    gaitmap = Path(__file__).resolve().parents[1] / "data" / "real" / "gaitmap"
+    for name in ("mocap.c3d", "imu.csv"):
+        (tmp_path / name).symlink_to(gaitmap / name)
+    text = (gaitmap / "study_left_foot.toml").read_text()
+    for study, given in (("as_recorded.toml", text), ("wrong.toml", edit(text))):
+        (tmp_path / study).write_text(given)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", AnatomyWarning)
+        pipeline.run(load_study(tmp_path / "as_recorded.toml"))
+    with pytest.warns(AnatomyWarning, match=r"'left foot' \(foot\): its long axis y_B .* never comes within 45° of up") as w:
+        pipeline.run(load_study(tmp_path / "wrong.toml"))
+    assert "walking" in str(w[0].message) and "segment.side" in str(w[0].message)
