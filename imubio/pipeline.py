@@ -512,11 +512,13 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
     """One delay of the gyro behind the markers over all trials [s] (04).
 
     The delay is the clock offset between the systems plus the gyro's analog-filter
-    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out.
+    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out, and so do
+    trials whose gyro does not follow their markers (:func:`checks.gyro_follows_markers`) or
+    whose files look like another trial's (:func:`checks.mispaired_trials`), each with a warning.
     """
     fs = common_rate([ik.fs for ik in imu_trials.values()], "sit-to-stand recordings")
     window = f"the delay search window ±filters.max_delay_s = ±{max_delay_s:g} s"
-    pairs, longest, disagree = [], 0.0, []
+    pairs, longest, disagree = {}, 0.0, []
     for name, mk, ik in _paired(marker_trials, imu_trials):
         x = signals.resample(mk.time, mk.omega_B, ik.time)
         y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
@@ -530,7 +532,7 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
                           DegenerateGeometryWarning, stacklevel=2)
             continue
         if checks.gyro_follows_markers(name, x, y):
-            pairs.append((x, y))
+            pairs[name] = (x, y)
         else:
             disagree.append(name)
     if not pairs and disagree:
@@ -539,8 +541,9 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
             "but in none does the gyro follow the markers (the warnings say by how much), so no delay "
             "can be estimated. Likely: the IMU is on another segment than the markers' (two units "
             "exchanged), the calibration is another unit's (characterisation.calibration, imu.sensor_id), "
-            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, or the cluster "
-            "labels are exchanged")
+            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, the cluster "
+            "labels are exchanged, or the trials' IMU files are paired with other trials' markers "
+            "(sit_to_stand.files)")
     if not pairs:
         if 2 * max_delay_s + 10 / fs > longest:
             raise StudyError(f"{window} is longer than the trials allow (the longest is "
@@ -551,8 +554,10 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
     if max_delay_s * fs < 2:
         raise StudyError(f"{window} is under 2 IMU samples at {fs:g} Hz; set filters.max_delay_s "
                          "to at least a few samples (default 0.05 s)")
+    for name in checks.mispaired_trials(pairs, fs, max_delay_s):  # warned of; left out while others remain
+        del pairs[name]
     try:
-        return signals.estimate_lag_multi(pairs, fs, max_lag_s=max_delay_s)
+        return signals.estimate_lag_multi(list(pairs.values()), fs, max_lag_s=max_delay_s)
     except DegenerateInputError as err:
         if "edge" not in str(err):
             raise

@@ -686,3 +686,45 @@ def test_foot_and_pelvis_upside_down_are_named_and_upright_pass(kind):
     with pytest.warns(AnatomyWarning, match=f"'right {kind}' \\({kind}\\): its long axis y_B .* never comes") as w:
         checks.anatomy_from_motion(seg, over, np.array([0.0, 0.0, 1.0]))
     assert "walk_1" in str(w[0].message) and ("HEEL" in str(w[0].message) or "RIGHT_ASIS" in str(w[0].message))
+
+
+# ------------------------------------------------- issue 32: a trial paired with another's files
+FOUR = TwinConfig.small(imu_source="csv", n_poses=5, seed=3232, natural_rise_s=(1.8, 2.0, 2.3), fast_rise_s=(0.9,))
+
+
+@pytest.fixture(scope="module")
+def four_trials(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bad_input_four")
+    generate(root, FOUR, progress=False)
+    return root
+
+
+def test_trials_paired_with_each_others_imu_files_are_named_and_left_out(four_trials, tmp_path):
+    # natural rises 1 and 2 with their IMU files exchanged: each follows its markers at zero delay
+    # (two rises of one subject), but its own lag is 96 and −81 ms where the others' are 7.0–8.2 ms
+    # (floor 10 ms, window ±50 ms), so both are named and sit out: the study's delay is then the
+    # other two trials' alone
+    _, caught = _run(four_trials)
+    assert not _of(caught, DataQualityWarning), caught
+    root = _copy(four_trials, tmp_path, lambda t: _swap(t, '"sts_natural_1_imu.csv"', '"sts_natural_2_imu.csv"'))
+    result, caught = _run(root)
+    dragged = [m for m in _of(caught, DataQualityWarning) if "drags the study's delay" in m]
+    assert sorted(re.search(r"trial '(\w+)'", m).group(1) for m in dragged) == ["sts_natural_1", "sts_natural_2"]
+    assert all("another trial's" in m and "sits out of the delay" in m and "sit_to_stand.files" in m for m in dragged)
+    text = (root / "study.toml").read_text()
+    two = re.sub(r'\{ c3d = "sts_natural_[12].c3d", csv = "sts_natural_[12]_imu.csv" \}, ', "", text)
+    assert two.count("sts_natural") == 2, two
+    # the same marker cut-off (residual analysis would choose it over these two trials alone)
+    (root / "study.toml").write_text(two.replace("[filters]", f"[filters]\nmarker_cutoff_hz = {result.cutoff_hz!r}"))
+    alone, _ = _run(root)
+    assert result.delay_gyro_s == pytest.approx(alone.delay_gyro_s, abs=1e-9)
+
+
+def test_a_slow_and_a_fast_rise_exchanged_are_told_from_a_broken_channel(four_trials, tmp_path):
+    # natural rise 2 and the fast rise exchanged: their gyro does not follow the markers at all
+    # (RMS difference ≥ the motion), and the warning names another trial's file among the causes
+    root = _copy(four_trials, tmp_path, lambda t: _swap(t, '"sts_natural_2_imu.csv"', '"sts_fast_1_imu.csv"'))
+    _, caught = _run(root)
+    named = [m for m in _of(caught, DataQualityWarning) if "does not follow the markers" in m]
+    assert {"sts_natural_2", "sts_fast_1"} <= {re.search(r"trial '(\w+)'", m).group(1) for m in named}
+    assert all("another trial's" in m for m in named)

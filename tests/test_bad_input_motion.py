@@ -353,7 +353,8 @@ def test_markers_in_the_wrong_length_unit_are_refused(tmp_path, unit, scale, say
 
 @pytest.mark.parametrize("edit", [
     lambda t: t.replace('side = "left"', 'side = "right"'),
-    lambda t: t.replace('toe = "L_TOE"', 'toe = "@"').replace('heel = "L_FCC"', 'heel = "L_TOE"').replace('"@"', '"L_FCC"'),
+    lambda t: t.replace('toe = "L_TOE"', 'toe = "@"').replace('heel = "L_FCC"', 'heel = "L_TOE"')
+    .replace('"@"', '"L_FCC"'),
 ])
 def test_a_foot_turned_over_by_its_side_or_labels_is_named(tmp_path, edit):
     # gaitmap's left foot, walking: y_B (the sole's normal) within 0.3–1.5° of up in stance, as
@@ -370,6 +371,7 @@ def test_a_foot_turned_over_by_its_side_or_labels_is_named(tmp_path, edit):
     with warnings.catch_warnings():
         warnings.simplefilter("error", AnatomyWarning)
         pipeline.run(load_study(tmp_path / "as_recorded.toml"))
-    with pytest.warns(AnatomyWarning, match=r"'left foot' \(foot\): its long axis y_B .* never comes within 45° of up") as w:
+    says = r"'left foot' \(foot\): its long axis y_B .* never comes within 45° of up"
+    with pytest.warns(AnatomyWarning, match=says) as w:
         pipeline.run(load_study(tmp_path / "wrong.toml"))
     assert "walking" in str(w[0].message) and "segment.side" in str(w[0].message)
