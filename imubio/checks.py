@@ -194,6 +194,28 @@ def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: f
                      f"({imu.accel_model!r}) and imu.accel_channels")
 
 
+def _turns(imu: ImuSpec, accel_raw: np.ndarray, gyro_raw: np.ndarray, fs: float):
+    """Each stretch between two rests with one accelerometer axis up at both: (slice, up axis,
+    the gyro integrated over it [rad, as the study's units make it], shape (3,))."""
+    from imubio.recordings import sensor_specs
+    from imubio.rests import find_rests
+
+    accel_spec, gyro_spec = sensor_specs(imu)
+    try:
+        rests = find_rests(accel_raw, gyro_raw, fs)
+    except ValueError:
+        return
+    f = [(accel_raw[r] - accel_spec.nominal_zero).mean(0) for r in rests]
+    bias = np.mean([gyro_raw[r].mean(0) for r in rests], axis=0) if rests else 0.0
+    for i in range(len(rests) - 1):
+        u0, u1 = f[i] / np.linalg.norm(f[i]), f[i + 1] / np.linalg.norm(f[i + 1])
+        if u0 @ u1 < np.cos(np.radians(10.0)):
+            continue
+        s = slice(rests[i].stop, rests[i + 1].start)
+        theta = ((gyro_raw[s] - bias) / gyro_spec.nominal_sensitivity).sum(0) / fs
+        yield s, int(np.argmax(np.abs(u0))), theta
+
+
 def turn_axes(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_raw: np.ndarray,
               fs: float) -> str | None:
     """A note when the static set's turns show on another gyro axis than the one up.
@@ -202,31 +224,46 @@ def turn_axes(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_r
     on gyro axis k; on another axis, the channel lists give the sensor's axes in
     different orders. Returns the note (for an error message), or None.
     """
-    from imubio.recordings import sensor_specs
-    from imubio.rests import find_rests
-
-    accel_spec, gyro_spec = sensor_specs(imu)
-    try:
-        rests = find_rests(accel_raw, gyro_raw, fs)
-    except ValueError:
-        return None
-    f = [(accel_raw[r] - accel_spec.nominal_zero).mean(0) for r in rests]
-    bias = np.mean([gyro_raw[r].mean(0) for r in rests], axis=0) if rests else 0.0
     angle = np.radians(abs(turn_angle_deg))
     axes = "xyz"
-    for i in range(len(rests) - 1):
-        u0, u1 = f[i] / np.linalg.norm(f[i]), f[i + 1] / np.linalg.norm(f[i + 1])
-        if u0 @ u1 < np.cos(np.radians(10.0)):
-            continue
-        s = slice(rests[i].stop, rests[i + 1].start)
-        theta = ((gyro_raw[s] - bias) / gyro_spec.nominal_sensitivity).sum(0) / fs
-        up, k = int(np.argmax(np.abs(u0))), int(np.argmax(np.abs(theta)))
+    for s, up, theta in _turns(imu, accel_raw, gyro_raw, fs):
+        k = int(np.argmax(np.abs(theta)))
         if 0.75 * angle <= np.linalg.norm(theta) <= 1.25 * angle and k != up:
             return (f"the turn at {_fmt(s.start / fs, 4)}–{_fmt(s.stop / fs, 4)} s, with "
                     f"accelerometer axis {axes[up]} ({imu.accel_channels[up]!r}) up, shows "
                     f"on gyro channel {imu.gyro_channels[k]!r} (the study's {axes[k]}): "
                     "imu.accel_channels and imu.gyro_channels must list the sensor's x, y, z "
                     "in the same order")
+    return None
+
+
+def turn_units(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_raw: np.ndarray,
+               fs: float) -> str | None:
+    """A note when the static set's turns integrate to 57.3 times (or 1/57.3 of) the turn angle.
+
+    A gyro logged in °/s read as rad/s (``imu.gyro_units = "rad/s"``, or ``imu.units = "SI"``)
+    integrates a 360° turn to 360 rad; one in rad/s read as °/s to 6.3°. Returns the note
+    naming the key to set, or None (no turn fits either way, or one fits as given).
+
+    Parameters
+    ----------
+    imu : ImuSpec — the study's ``[imu]``; turn_angle_deg : float — ``characterisation.turn_angle_deg``
+    accel_raw, gyro_raw : ndarray, shape (N, 3) — the static set as ``recordings.load_imu`` gives it
+    fs : float — its rate [Hz]
+    """
+    angle, deg = np.radians(abs(turn_angle_deg)), float(np.degrees(1.0))
+    seen = [(s, float(np.linalg.norm(theta)) / angle) for s, _, theta in _turns(imu, accel_raw, gyro_raw, fs)]
+    if not seen or any(0.75 <= r <= 1.25 for _, r in seen):
+        return None
+    for factor, given, looks in ((deg, "rad/s", "deg/s"), (1 / deg, "deg/s", "rad/s")):
+        fits = [(s, r) for s, r in seen if 0.75 <= r / factor <= 1.25]
+        if fits and imu.gyro_units == given:
+            s, r = fits[0]
+            return (f"the turn at {_fmt(s.start / fs, 4)}–{_fmt(s.stop / fs, 4)} s integrates to "
+                    f"{r * abs(turn_angle_deg):.0f}° as imu.gyro_units = {given!r}, {_fmt(r)} times "
+                    f"characterisation.turn_angle_deg = {turn_angle_deg:g}°: the gyro's values look like "
+                    f"{looks}, read as {given}; set imu.gyro_units = \"{looks}\" in the study file"
+                    + (" (imu.units = \"SI\" means m/s² and rad/s)" if given == "rad/s" else ""))
     return None
 
 

@@ -79,8 +79,10 @@ def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt
     except DegenerateInputError as err:
         if sections is not None:
             where = study.sections or study.characterisation[0].csv
-            raise StudyError(f"{where}: {err}") from None
-        note = checks.turn_axes(study.imu, study.turn_angle_deg, imu.accel_raw, imu.gyro_raw, imu.fs)
+            note = checks.turn_units(study.imu, study.turn_angle_deg, imu.accel_raw, imu.gyro_raw, imu.fs)
+            raise StudyError(f"{where}: {err}" + (f"; {note}" if note else "")) from None
+        note = (checks.turn_units(study.imu, study.turn_angle_deg, imu.accel_raw, imu.gyro_raw, imu.fs)
+                or checks.turn_axes(study.imu, study.turn_angle_deg, imu.accel_raw, imu.gyro_raw, imu.fs))
         if note is None:
             raise
         raise StudyError(f"the characterisation set: {note}") from None

@@ -728,3 +728,31 @@ def test_a_slow_and_a_fast_rise_exchanged_are_told_from_a_broken_channel(four_tr
     named = [m for m in _of(caught, DataQualityWarning) if "does not follow the markers" in m]
     assert {"sts_natural_2", "sts_fast_1"} <= {re.search(r"trial '(\w+)'", m).group(1) for m in named}
     assert all("another trial's" in m for m in named)
+
+
+# ------------------------------------------------- issue 32: the gyro's units from the turns
+@pytest.mark.parametrize("logged, given, says", [
+    ("deg/s", 'units = "SI"', 'set imu.gyro_units = "deg/s"'),
+    ("rad/s", 'accel_units = "m/s^2"\ngyro_units = "deg/s"', 'set imu.gyro_units = "rad/s"'),
+])
+def test_gyro_units_wrong_are_named_from_the_turns(twin, tmp_path, logged, given, says):
+    # the static set's IMU converted to m/s² and the gyro to `logged`; read in the other gyro unit,
+    # each 360° turn integrates to 57.3 times (or 1/57.3 of) its angle (within 25 %: the
+    # accelerometer's check's band), where "0 usable turns" said nothing of units; as logged, it runs
+    from imubio import sensor
+
+    root = _copy(twin, tmp_path)
+    study = load_study(root / "study.toml")
+    per = np.degrees(1.0) if logged == "deg/s" else 1.0
+    for labels, spec, f in ((study.imu.accel_channels, sensor.ADXL203, 1.0),
+                            (study.imu.gyro_channels, sensor.ADXRS150, per)):
+        _edit_csvs(root, "characterisation_imu.csv", lambda t: t.assign(
+            **{lab: f * (t[lab] - spec.nominal_zero) / spec.nominal_sensitivity for lab in labels}))
+    text = (root / "study.toml").read_text()
+    (root / "wrong.toml").write_text(text.replace('units = "V"', given))
+    (root / "right.toml").write_text(text.replace('units = "V"', f'accel_units = "m/s^2"\ngyro_units = "{logged}"'))
+    pipeline.characterise_sensor(load_study(root / "right.toml"))
+    with pytest.raises(StudyError, match=re.escape(says)) as err:
+        pipeline.characterise_sensor(load_study(root / "wrong.toml"))
+    ratio = float(re.search(r", ([\d.e+-]+) times characterisation.turn_angle_deg", str(err.value)).group(1))
+    assert 0.75 < ratio / (np.degrees(1.0) if logged == "deg/s" else np.radians(1.0)) < 1.25
