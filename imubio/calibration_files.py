@@ -28,7 +28,8 @@ already in SI): the factor between the two is :data:`imubio.study.ACCEL_UNITS` /
 :func:`read_calibration` reads either format (told apart by their keys) and refuses, with
 a :class:`~imubio.errors.CalibrationFileError` naming the file, a file with missing keys,
 wrong shapes, another format version, another kind of sensor, raw units other than the
-study's, or another sensor's id.
+study's, or another sensor's id; and warns of a file made from other channel labels than the
+study reads (imubio's files record them; older files without them still read).
 """
 
 from __future__ import annotations
@@ -36,12 +37,13 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from imubio.characterisation import AccelCalibration, GyroBias, GyroCalibration, SensorCalibration
-from imubio.errors import CalibrationFileError
+from imubio.errors import CalibrationFileError, DataQualityWarning
 from imubio.study import ACCEL_UNITS, GYRO_UNITS
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "KIND", "IMUCAL_FORMAT_VERSION", "write_calibration",
@@ -127,7 +129,8 @@ def _matrix(a) -> list:
 
 def write_calibration(cal: SensorCalibration, path: str | os.PathLike, *, accel_units: str,
                       gyro_units: str, sensor_id: str | None = None, session: dict | None = None,
-                      date: str | None = None, g: float = 9.81) -> Path:
+                      date: str | None = None, g: float = 9.81,
+                      channels: tuple[tuple[str, ...], tuple[str, ...]] | None = None) -> Path:
     """Write a characterisation as imubio's calibration file (JSON).
 
     Parameters
@@ -148,6 +151,9 @@ def write_calibration(cal: SensorCalibration, path: str | os.PathLike, *, accel_
         ISO date (default: today).
     g : float, optional
         Local gravity the characterisation assumed [m/s²].
+    channels : (tuple of str, tuple of str), optional
+        The accelerometer's and the gyro's channel labels (``imu.accel_channels``,
+        ``imu.gyro_channels``), x, y, z; a study reading other channels is warned of.
 
     Returns
     -------
@@ -200,6 +206,8 @@ def write_calibration(cal: SensorCalibration, path: str | os.PathLike, *, accel_
             "turn_axes_S": _matrix(gyr.turn_axes_S),
         },
     }
+    if channels is not None:  # the labels the unit was characterised under (absent in older files)
+        doc["accelerometer"]["channels"], doc["gyroscope"]["channels"] = (list(map(str, c)) for c in channels)
     return _write_json(doc, path)
 
 
@@ -376,8 +384,27 @@ def _read_imucal(doc: dict, path) -> tuple[SensorCalibration, str, str, dict]:
     return cal, au, gu, doc
 
 
+def _check_channels(path, doc: dict, channels) -> None:
+    """Warn when the file was made from other channel labels than the study reads."""
+    if channels is None or "format" not in doc:
+        return
+    for (key, table), theirs, ours in zip((("accel_channels", "accelerometer"), ("gyro_channels", "gyroscope")),
+                                          (doc[t].get("channels") for t in ("accelerometer", "gyroscope")),
+                                          channels):
+        if theirs is not None and [str(c) for c in theirs] != [str(c) for c in ours]:
+            recs = ", ".join(str(r.get("file", r.get("name"))) for r in
+                             (doc.get("session") or {}).get("recordings", []) if isinstance(r, dict))
+            warnings.warn(
+                f"{path}: this calibration was made from the {table} channels {list(theirs)}"
+                + (f" (of {recs})" if recs else "") + f", but the study reads {list(ours)} (imu.{key}): "
+                "is it this unit's calibration, with its axes in this order? Name this unit's calibration "
+                f"file in characterisation.calibration, or list the channels as the file's x, y, z",
+                DataQualityWarning, stacklevel=3)
+
+
 def read_calibration(path: str | os.PathLike, *, accel_units: str | None = None,
-                     gyro_units: str | None = None, sensor_id: str | None = None
+                     gyro_units: str | None = None, sensor_id: str | None = None,
+                     channels: tuple[tuple[str, ...], tuple[str, ...]] | None = None
                      ) -> SensorCalibration:
     """Read a calibration file, imubio's or imucal's (told apart by their keys).
 
@@ -390,6 +417,9 @@ def read_calibration(path: str | os.PathLike, *, accel_units: str | None = None,
         calibrate values in these. None: not checked.
     sensor_id : str, optional
         The study's ``imu.sensor_id``; an imubio file naming another sensor is refused.
+    channels : (tuple of str, tuple of str), optional
+        The study's ``imu.accel_channels`` and ``imu.gyro_channels``; an imubio file that
+        records other labels is warned of (files without labels, and imucal's, are not checked).
 
     Returns
     -------
@@ -406,6 +436,11 @@ def read_calibration(path: str | os.PathLike, *, accel_units: str | None = None,
         The file is missing, not JSON, lacks keys, has another format version, is of
         another kind of sensor, calibrates other raw units than the study's, or names
         another sensor; the message names the file.
+
+    Warns
+    -----
+    DataQualityWarning
+        The file was made from other channel labels than ``channels``.
     """
     doc = _load(path)
     if "format" in doc:
@@ -424,4 +459,5 @@ def read_calibration(path: str | os.PathLike, *, accel_units: str | None = None,
     if sensor_id is not None and theirs is not None and str(theirs) != str(sensor_id):
         raise CalibrationFileError(f"{path}: the calibration is of sensor {theirs!r}, but the study's "
                                    f"imu.sensor_id is {sensor_id!r}; name that sensor's calibration file")
+    _check_channels(path, doc, channels)
     return cal

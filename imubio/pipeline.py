@@ -178,6 +178,14 @@ def pose_measurements(study: Study, sensor_cal: characterisation.SensorCalibrati
     return np.array(f_S), np.array(up_B), clusters, frames
 
 
+def _another_units_calibration(study: Study) -> str:
+    """The words that name a reused calibration file among a failure's causes (else nothing)."""
+    if study.calibration_file is None:
+        return ""
+    return (f", or the calibration file {study.calibration_file.name} (characterisation.calibration) is "
+            "another unit's: its gravity then points wrong in S")
+
+
 def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibration,
                       poses: tuple[int, ...] | None = None,
                       lab_vertical: str | None = None) -> SegmentCalibration:
@@ -230,8 +238,8 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
         warnings.warn(
             f"eq. 1–5 leave residuals far above noise in pose(s) {', '.join(bad)}: the lab's up "
             f"axis (poses.lab_up = {[round(float(v), 3) for v in study.lab_up]}), the anatomical marker labels "
-            "or those poses are wrong; R_B_S is not to be trusted", DegenerateGeometryWarning,
-            stacklevel=2)
+            "or those poses are wrong" + _another_units_calibration(study) + "; R_B_S is not to be trusted",
+            DegenerateGeometryWarning, stacklevel=2)
     # The cluster's reference shape comes from the pose where most of its markers are seen.
     seen = [np.isfinite(clusters[i]).all(axis=2).sum() for i in use]
     never = [lab for k, lab in enumerate(study.segment.cluster)

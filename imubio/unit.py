@@ -58,7 +58,8 @@ def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt
     """
     if study.calibration_file is not None:
         return calibration_files.read_calibration(study.calibration_file, accel_units=study.imu.accel_units,
-                                gyro_units=study.imu.gyro_units, sensor_id=study.imu.sensor_id)
+                                gyro_units=study.imu.gyro_units, sensor_id=study.imu.sensor_id,
+                                channels=(study.imu.accel_channels, study.imu.gyro_channels))
     imu = characterisation_recording(study)
     checks.imu_units(study.imu, imu.accel_raw, imu.gyro_raw, "the characterisation set", g=g)
     accel_spec, gyro_spec = sensor_specs(study.imu)
@@ -222,7 +223,7 @@ def write_session_calibration(study: Study, folder: str | os.PathLike,
     units = dict(accel_units=study.imu.accel_units, gyro_units=study.imu.gyro_units)
     ours = calibration_files.write_calibration(cal, folder / "calibration.json", sensor_id=study.imu.sensor_id,
                              session=session_record(study, cal, rec.fs, len(rec.time)), date=date,
-                             g=g, **units)
+                             g=g, channels=(study.imu.accel_channels, study.imu.gyro_channels), **units)
     comment = f"imubio characterisation of {study.name} ({Path(study.path).name})"
     theirs = calibration_files.write_imucal(cal, folder / "calibration_imucal.json", comment=comment, **units)
     return ours, theirs

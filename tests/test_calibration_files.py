@@ -25,7 +25,14 @@ import pytest
 from imubio import calibration_files, pipeline, unit
 from imubio.characterisation import characterise_sections
 from imubio.characterisation.static_set import SECTION_POSES, SECTION_TURNS
-from imubio.errors import CalibrationFileError, CSVError, DegenerateGeometryWarning, DegenerateInputError, StudyError
+from imubio.errors import (
+    CalibrationFileError,
+    CSVError,
+    DataQualityWarning,
+    DegenerateGeometryWarning,
+    DegenerateInputError,
+    StudyError,
+)
 from imubio.imu_files import read_section_list, sections_from_labels
 from imubio.recordings import load_imu, sensor_specs
 from imubio.study import load_study
@@ -552,3 +559,67 @@ def test_a_unit_that_names_no_model_has_no_rails(tmp_path):
     assert len(bare.turns) == 3
     np.testing.assert_array_equal(bare.gyro.K, railed.gyro.K)
     np.testing.assert_array_equal(bare.accel.K, railed.accel.K)
+
+
+# ------------------------------------------- issue 32: a calibration file knows its channels
+KNEE = ROOT / "data" / "knee"
+
+
+@pytest.fixture
+def thigh_unit_file(tmp_path):
+    """The knee session's thigh unit characterised alone (channels IMU_*), its file written in tmp_path."""
+    for c3d in KNEE.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    text = (KNEE / "study.toml").read_text()
+    imu_table = text[text.index("[imu]"):text.index("[characterisation]")]
+    char = '[characterisation]\nfiles = ["characterisation.c3d"]\nturn_angle_deg = 360.0\n'
+    (tmp_path / "unit.toml").write_text(f'name = "thigh unit alone"\n{imu_table}{char}')
+    ours, _ = unit.write_session_calibration(load_study(tmp_path / "unit.toml"), tmp_path / "cal")
+    return ours
+
+
+def _with_calibration(tmp_path: Path, study: str, path: Path) -> Path:
+    text = (KNEE / study).read_text()
+    table = text[text.index("[characterisation]"):text.index("[poses]")]
+    out = tmp_path / f"reuse_{study}"
+    text = "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("ground_truth"))
+    out.write_text(text.replace(table, f'[characterisation]\ncalibration = "{path}"\n\n'))
+    return out
+
+
+def test_calibration_file_records_its_channels_and_recordings(thigh_unit_file):
+    doc = json.loads(thigh_unit_file.read_text())
+    assert doc["accelerometer"]["channels"] == ["IMU_AX", "IMU_AY", "IMU_AZ"]
+    assert doc["gyroscope"]["channels"] == ["IMU_GX", "IMU_GY", "IMU_GZ"]
+    (rec,) = doc["session"]["recordings"]
+    assert rec["file"] == "characterisation.c3d" and len(rec["sha256"]) == 64
+    # imucal's file stays imucal's: it loads in imucal as before (no keys imucal does not know)
+    load_calibration_info(thigh_unit_file.with_name("calibration_imucal.json"))
+
+
+def test_a_calibration_reused_on_other_channels_is_named(thigh_unit_file, tmp_path):
+    # the thigh unit's file named for the shank (channels SHK_*): warned of by both channel lists
+    # and the recording it was made from; the thigh's own study reading it says nothing
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pipeline.characterise_sensor(load_study(_with_calibration(tmp_path, "study.toml", thigh_unit_file)))
+    shank = load_study(_with_calibration(tmp_path, "study_shank.toml", thigh_unit_file))
+    with pytest.warns(DataQualityWarning) as caught:
+        pipeline.characterise_sensor(shank)
+    text = " ".join(str(w.message) for w in caught)
+    assert "['IMU_AX', 'IMU_AY', 'IMU_AZ']" in text and "['SHK_AX', 'SHK_AY', 'SHK_AZ']" in text
+    assert "imu.gyro_channels" in text and "characterisation.c3d" in text and str(thigh_unit_file) in text
+
+
+def test_a_calibration_file_without_channels_still_reads(thigh_unit_file, tmp_path):
+    # files written before the labels were kept: read as before, nothing to compare
+    doc = json.loads(thigh_unit_file.read_text())
+    for table in ("accelerometer", "gyroscope"):
+        del doc[table]["channels"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(doc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cal = calibration_files.read_calibration(old, channels=(("a", "b", "c"), ("d", "e", "f")))
+    new = calibration_files.read_calibration(thigh_unit_file)
+    np.testing.assert_array_equal(cal.gyro.K, new.gyro.K)
