@@ -59,6 +59,18 @@ def main(argv: list[str] | None = None) -> int:
         return _quiet_broken_pipe()
 
 
+def _positive_int(text: str) -> int:
+    """A count of at least 1 for ``--jobs`` / ``--workers`` (0 would run nothing, or hang)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is fewer than 1; give 1 or more, or leave it out "
+                                         "for the default (the machine's cores)")
+    return value
+
+
 def _main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="imubio", description=__doc__)
     parser.add_argument("--version", action="version", version=f"imubio {__version__}")
@@ -66,7 +78,8 @@ def _main(argv: list[str] | None = None) -> int:
 
     rep = sub.add_parser("reproduce", help="run every notebook in place and write figures/")
     rep.add_argument("--notebooks", default=None, help="folder of notebooks (default: the suite's)")
-    rep.add_argument("--jobs", type=int, default=None, help="notebooks run at once (default: cores, at most 4)")
+    rep.add_argument("--jobs", type=_positive_int, default=None,
+                     help="notebooks run at once (default: cores, at most 4)")
 
     run = sub.add_parser("run", help="run the study notebooks on a study into DIR (repository untouched)",
                          description="Execute the notebooks the study supports on STUDY.toml into DIR (01-04 and 07 "
@@ -76,7 +89,8 @@ def _main(argv: list[str] | None = None) -> int:
     run.add_argument("study", help="the study TOML file")
     run.add_argument("--out", required=True,
                      help="output folder (new, empty, or an earlier run's that is unchanged since)")
-    run.add_argument("--jobs", type=int, default=None, help="notebooks run at once (default: cores, at most 4)")
+    run.add_argument("--jobs", type=_positive_int, default=None,
+                     help="notebooks run at once (default: cores, at most 4)")
     run.add_argument("--no-html", action="store_true", help="skip the HTML copies")
     run.add_argument("--trial-figures", choices=("featured", "all"), default="featured",
                      help="per-trial figures for a few chosen trials (default; fast on many "
@@ -95,7 +109,7 @@ def _main(argv: list[str] | None = None) -> int:
     coh.add_argument("studies", nargs="+",
                      help="study TOML files, or folders holding study.toml or subject_*/study.toml")
     coh.add_argument("--out", required=True, help="output folder (new, empty, or an earlier cohort's)")
-    coh.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores)")
+    coh.add_argument("--workers", type=_positive_int, default=None, help="local worker processes (default: cores)")
     coh.add_argument("--scheduler", default=None, metavar="ADDRESS",
                      help="address of a running Dask scheduler (e.g. tcp://127.0.0.1:8786)")
     coh.add_argument("--results-only", action="store_true",

@@ -96,6 +96,39 @@ def _run_one(subject: str, study: str, out: str, notebooks: bool) -> dict:
     return json.loads((Path(out) / RUN_MARKER).read_text(encoding="utf-8"))
 
 
+def without_trials(docs: dict[str, dict], studies: dict, out: Path) -> str | None:
+    """What to say of subjects whose run has no trials (a study of the sensor alone), or None.
+
+    Such a subject has no row in the cohort table; its run (notebook 01, its calibration
+    files) is still kept in ``out/<subject>``.
+
+    Raises
+    ------
+    RunError
+        Every subject is without trials: a cohort compares trials across subjects.
+
+    Examples
+    --------
+    >>> docs = {"s1": {"trials": {"t": {}}}, "unit": {"trials": {}, "calibration_files": ["calibration.json"]}}
+    >>> print(without_trials(docs, {"s1": "a.toml", "unit": "u.toml"}, Path("co"))[:65])
+    subject unit (u.toml) has no trials (a study of the sensor alone:
+    """
+    empty = [name for name, doc in docs.items() if "sensors" not in doc and not doc.get("trials")]
+    if not empty:
+        return None
+    said = []
+    for name in empty:
+        files = docs[name].get("calibration_files") or []
+        what = f"a study of the sensor alone: it wrote {', '.join(files)}" if files else "no sit-to-stand trials"
+        said.append(f"subject {name} ({studies.get(name, '?')}) has no trials ({what})")
+    if len(empty) == len(docs):
+        raise RunError("; ".join(said) + ": a cohort compares trials across subjects, and none has any; "
+                       "give studies with trials (a unit alone runs with imubio run)")
+    where = (f"it has no row in the cohort table; its run is in {out / empty[0]}" if len(empty) == 1 else
+             f"they have no rows in the cohort table; their runs are in {out}")
+    return "; ".join(said) + ", so " + where
+
+
 def cohort_table(docs: dict[str, dict]) -> pd.DataFrame:
     """One row per subject and trial from ``{subject: results.json dict}`` (in that order).
 
@@ -273,6 +306,9 @@ def run_cohort(studies, out, *, workers: int | None = None, scheduler: str | Non
                 bar.close()
             if not docs:
                 raise RunError("every subject failed: " + "; ".join(f"{k}: {v}" for k, v in failed.items()))
+            note = without_trials(docs, dict(subjects), out)
+            if note:  # said whether or not progress is shown: a subject missing from the table is news
+                print(f"imubio cohort: {note}", file=sys.stderr)
             kinds = {name: doc.get("alignment", "static_poses") for name, doc in docs.items()}
             table = cohort_table({name: docs[name] for name, _ in subjects if name in docs})
             if failed:

@@ -219,7 +219,22 @@ def read_trc(path: str | os.PathLike) -> Trial:
     # A marker with one coordinate empty is not seen at all (as OpenSim reads it).
     xyz[np.isnan(xyz).any(axis=2)] = np.nan
     points, first_frame = _on_frames(time, rate, xyz, path, lambda r: line_numbers[r])
+    _frames_as_said(path, header, len(rows), line_numbers[-1])
     return Trial.from_points(points, labels, rate, first_frame=first_frame, source=str(path))
+
+
+def _frames_as_said(path, header: dict, n_rows: int, last_line: int) -> None:
+    """Refuse a TRC with fewer data rows than its NumFrames: the file was cut short."""
+    if "NumFrames" not in header:
+        return
+    try:
+        said = int(header["NumFrames"])
+    except ValueError:
+        raise TRCError(f"{path}: line 3: NumFrames {header['NumFrames']!r} must be a whole number") from None
+    if n_rows < said:
+        raise TRCError(f"{path}: line 3 says NumFrames {said}, but the data end after {n_rows} rows (line "
+                       f"{last_line}): the file is cut short (an interrupted copy or export); export it "
+                       "again, or set NumFrames to the rows it has")
 
 
 def _is_float(text: str) -> bool:

@@ -137,7 +137,11 @@ def check_target(out: Path, kind: str = "run") -> None:
                            "package; give a folder of your own")
     if not out.exists() and not out.is_symlink():
         return
-    if out.is_symlink() or not out.is_dir():
+    if out.is_symlink():  # a run is swapped in whole: it would replace the link, not fill its folder
+        raise RunError(f"--out {out} is a symbolic link (to {os.readlink(out)}); imubio {kind} writes a new "
+                       "folder and swaps it in whole, which would replace the link. Nothing was changed: "
+                       f"give the folder it points to ({resolved}) or a new one as --out")
+    if not out.is_dir():
         raise _refusal(out, kind, "is a file, not a folder")
     entries = sorted(out.rglob("*"))
     if not entries:

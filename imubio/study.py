@@ -385,11 +385,17 @@ def read_study_file(path: str | os.PathLike | None = None) -> tuple[Path, dict]:
                 "of your own with `imubio init DIR` (notebooks and the twin) and work there")
         raise StudyError(f"no study given and the default, the twin's {str(where)!r}, is missing; {todo}, or "
                          "set IMUBIO_STUDY to your study's TOML file (docs/package.md)")
-    if not where.exists():
+    if not where.exists() and path is None:  # named by the environment
         default = f", or unset it to use {DEFAULT_STUDY}" if DEFAULT_STUDY.is_file() else ""
         raise StudyError(
-            f"study file {str(where)!r} does not exist; set IMUBIO_STUDY to your study's "
+            f"study file {str(where)!r} (IMUBIO_STUDY) does not exist; set IMUBIO_STUDY to your study's "
             f"TOML file (README, 'Using your own data'){default}")
+    if not where.exists():
+        near = sorted(p.name for p in where.parent.glob("*.toml")) if where.parent.is_dir() else []
+        holds = (f"; {where.parent} holds {', '.join(near[:8])}" if near else
+                 f"; {where.parent} holds no .toml file" if where.parent.is_dir() else
+                 f"; its folder {where.parent} does not exist either")
+        raise StudyError(f"study file {str(where)!r} does not exist{holds}; check the path")
     try:  # utf-8-sig: editors on some systems start the file with a byte-order mark
         doc = tomllib.loads(where.read_text(encoding="utf-8-sig"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:

@@ -756,3 +756,44 @@ def test_gyro_units_wrong_are_named_from_the_turns(twin, tmp_path, logged, given
         pipeline.characterise_sensor(load_study(root / "wrong.toml"))
     ratio = float(re.search(r", ([\d.e+-]+) times characterisation.turn_angle_deg", str(err.value)).group(1))
     assert 0.75 < ratio / (np.degrees(1.0) if logged == "deg/s" else np.radians(1.0)) < 1.25
+
+
+# ------------------------------------------------- issue 32: the smaller points
+def test_a_missing_study_file_given_as_an_argument_is_not_blamed_on_imubio_study(tmp_path, monkeypatch, capsys):
+    from imubio.__main__ import main
+
+    monkeypatch.delenv("IMUBIO_STUDY", raising=False)
+    (tmp_path / "study.toml").write_text("")
+    assert main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.toml' does not exist" in err and "holds study.toml" in err and "IMUBIO_STUDY" not in err
+    monkeypatch.setenv("IMUBIO_STUDY", str(tmp_path / "nope.toml"))
+    with pytest.raises(StudyError, match=r"\(IMUBIO_STUDY\) does not exist"):
+        load_study()
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args", [["run", "STUDY", "--jobs", "0"], ["cohort", "STUDY", "--workers", "0"],
+                                  ["run", "STUDY", "--jobs", "-2"]])
+def test_zero_jobs_or_workers_are_refused_before_anything_runs(tmp_path, capsys, args):
+    from imubio.__main__ import main
+
+    study = tmp_path / "study.toml"
+    study.write_text("")
+    with pytest.raises(SystemExit) as code:
+        main([str(study) if a == "STUDY" else a for a in args] + ["--out", str(tmp_path / "out")])
+    assert code.value.code == 2 and "fewer than 1" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_a_symlink_to_a_folder_is_named_as_a_link(tmp_path):
+    from imubio.run_folders import RunError, check_target
+
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with pytest.raises(RunError, match="is a symbolic link") as err:
+        check_target(tmp_path / "link")
+    assert str(tmp_path / "real") in str(err.value) and "is a file" not in str(err.value)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RunError, match="is a file, not a folder"):
+        check_target(tmp_path / "file")

@@ -105,3 +105,20 @@ def test_cohort_keeps_the_sensors_of_a_session_apart():
     table.loc[len(thigh), "omega_B_rmse_deg_s"] = 50 * table["omega_B_rmse_deg_s"].median()
     hit = cohort.outliers(table).query("figure == 'omega_B_rmse_deg_s'")
     assert "lab · shank" in hit["subject"].tolist()
+
+
+def test_cohort_says_which_subjects_have_no_trials_and_refuses_when_none_has():
+    # a study of the sensor alone among the subjects: its results.json has no trials, so no row;
+    # said by name (it was dropped without a word), and a cohort of such subjects only is refused
+    from pathlib import Path
+
+    from imubio.cohort import without_trials
+    from imubio.runner import RunError
+
+    docs = {"s1": {"trials": {"t": {}}}, "unit": {"trials": {}, "calibration_files": ["calibration.json"]}}
+    note = without_trials(docs, {"s1": "s1/study.toml", "unit": "unit/study.toml"}, Path("co"))
+    assert "subject unit (unit/study.toml) has no trials" in note and "calibration.json" in note
+    assert "no row in the cohort table" in note and "s1" not in note.replace("unit", "")
+    assert without_trials({"s1": docs["s1"]}, {}, Path("co")) is None
+    with pytest.raises(RunError, match="none has any"):
+        without_trials({"unit": docs["unit"]}, {"unit": "u.toml"}, Path("co"))

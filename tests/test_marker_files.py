@@ -23,8 +23,10 @@ R_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 def _trc(tmp_path, body: str, n_markers: int = 1, units: str = "mm", labels: str = "RTH1") -> Path:
     p = tmp_path / "t.trc"
     coords = "\t".join(f"{a}{k + 1}" for k in range(n_markers) for a in "XYZ")
+    n = sum(1 for line in body.splitlines() if line.strip())  # NumFrames: the rows the body has
     p.write_text("PathFileType\t4\t(X/Y/Z)\tt.trc\n" + "\t".join(TRC_KEYS) + "\n"
-                 f"100\t100\t3\t{n_markers}\t{units}\t100\t1\t3\nFrame#\tTime\t{labels}\n\t\t{coords}\n\n" + body)
+                 f"100\t100\t{n}\t{n_markers}\t{units}\t100\t1\t{n}\nFrame#\tTime\t{labels}\n\t\t{coords}\n\n"
+                 + body)
     return p
 
 
@@ -89,6 +91,16 @@ def test_trc_missing_frames_and_cells_are_nan(tmp_path):
     trial = read_trc(_trc(tmp_path, body))
     assert trial.n_frames == 4
     assert np.isnan(trial.points[1:3]).all() and trial.points[3, 0].tolist() == [0.004, 0.005, 0.006]
+
+
+def test_trc_cut_short_of_its_num_frames_is_refused(tmp_path):
+    # a copy interrupted after 2 of the 3 rows NumFrames promises: refused by name, not read as whole
+    body = "1\t0.00\t1\t2\t3\n2\t0.01\t1\t2\t3\n3\t0.02\t1\t2\t3\n"
+    path = _trc(tmp_path, body)
+    assert read_trc(path).n_frames == 3
+    path.write_text(path.read_text().rsplit("3\t0.02", 1)[0])
+    with pytest.raises(TRCError, match=r"t.trc: line 3 says NumFrames 3, but the data end after 2 rows \(line 8\)"):
+        read_trc(path)
 
 
 def test_trc_time_off_grid(tmp_path):

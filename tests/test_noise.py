@@ -159,3 +159,11 @@ def test_a_short_noise_record_warns_that_its_long_times_are_not_resolved(monkeyp
     with pytest.warns(DataQualityWarning, match="5 min long: its white noise is measured"):
         checks.noise_record("still", omega, 100.0)
     checks.noise_record("still", np.radians(rng.normal(0, 0.3, (700 * 10, 3))), 10.0)   # 11.7 min: fine
+
+
+def test_allan_deviation_of_a_short_record_says_how_long_and_where_to_give_it():
+    from imubio.characterisation.noise import allan_deviation
+    from imubio.errors import ImubioError
+
+    with pytest.raises(ImubioError, match=r"20 samples \(0.2 s at 100 Hz\).*at least 10 minutes.*\[noise\] files"):
+        allan_deviation(np.zeros(20), 100.0)
