@@ -206,7 +206,15 @@ def _marker_pose(study: Study, rec: Recording):
     fs = float(trial.point_rate)
 
     def points(labels):
-        return markers.fill_gaps(trial.markers(list(labels)), fs, study.max_gap_s)
+        xyz = trial.markers(list(labels))
+        never = [lab for k, lab in enumerate(labels) if not np.isfinite(xyz[:, k]).all(axis=1).any()]
+        if never:  # named here: the frame's own error would give indices into a list
+            raise DegenerateInputError(
+                f"trial {rec.name!r} ({rec.markers_file}): marker(s) {never} (segment."
+                f"{'cluster' if set(never) <= set(seg.cluster) else 'landmarks'}) are never seen in the "
+                "recording (every sample empty); the segment's frame needs them: check the labels against "
+                "the file (python -m imubio inspect), or track the segment with markers it has")
+        return markers.fill_gaps(xyz, fs, study.max_gap_s)
 
     cluster = list(seg.cluster)
     if seg.kind == "cluster":

@@ -375,3 +375,20 @@ def test_a_foot_turned_over_by_its_side_or_labels_is_named(tmp_path, edit):
     with pytest.warns(AnatomyWarning, match=says) as w:
         pipeline.run(load_study(tmp_path / "wrong.toml"))
     assert "walking" in str(w[0].message) and "segment.side" in str(w[0].message)
+
+
+def test_a_marker_never_seen_is_named_by_label(tmp_path):
+    # gaitmap's left FM5 emptied throughout its marker table: the frame needs it, and the error
+    # names it (the cluster's reference said "marker(s) [2] (0-based) ... in the static stretch")
+    gaitmap = Path(__file__).resolve().parents[1] / "data" / "real" / "gaitmap"
+    lines = (gaitmap / "mocap.csv").read_text().splitlines()
+    empty = [i for i, h in enumerate(lines[0].split(",")) if h == "L_FM5"]
+    assert len(empty) == 3
+    rows = [",".join("" if i in empty else c for i, c in enumerate(r.split(","))) for r in lines[2:]]
+    (tmp_path / "mocap.csv").write_text("\n".join(lines[:2] + rows) + "\n")
+    (tmp_path / "imu.csv").symlink_to(gaitmap / "imu.csv")
+    (tmp_path / "study.toml").write_text((gaitmap / "study_left_foot_csv.toml").read_text())
+    says = r"marker\(s\) \['L_FM5'\] \(segment.cluster\) are never seen"
+    with pytest.raises(DegenerateInputError, match=says) as err:
+        pipeline.run(load_study(tmp_path / "study.toml"))
+    assert "mocap.csv" in str(err.value) and "'walking'" in str(err.value)
