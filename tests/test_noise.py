@@ -165,5 +165,5 @@ def test_allan_deviation_of_a_short_record_says_how_long_and_where_to_give_it():
     from imubio.characterisation.noise import allan_deviation
     from imubio.errors import ImubioError
 
-    with pytest.raises(ImubioError, match=r"20 samples \(0.2 s at 100 Hz\).*at least 10 minutes.*\[noise\] files"):
+    with pytest.raises(ImubioError, match=r"20 samples \(0.2 s at 100 Hz\).*10 minutes or more.*\[noise\] files"):
         allan_deviation(np.zeros(20), 100.0)
