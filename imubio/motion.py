@@ -33,7 +33,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
+from imubio import alignment, checks, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
 from imubio.contract import ChainResult, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.study import LANDMARKS, RAW_UNITS, Recording, Study
@@ -206,7 +206,15 @@ def _marker_pose(study: Study, rec: Recording):
     fs = float(trial.point_rate)
 
     def points(labels):
-        return markers.fill_gaps(trial.markers(list(labels)), fs, study.max_gap_s)
+        xyz = trial.markers(list(labels))
+        never = [lab for k, lab in enumerate(labels) if not np.isfinite(xyz[:, k]).all(axis=1).any()]
+        if never:  # named here: the frame's own error would give indices into a list
+            raise DegenerateInputError(
+                f"trial {rec.name!r} ({rec.markers_file}): marker(s) {never} (segment."
+                f"{'cluster' if set(never) <= set(seg.cluster) else 'landmarks'}) are never seen in the "
+                "recording (every sample empty); the segment's frame needs them: check the labels against "
+                "the file (python -m imubio inspect), or track the segment with markers it has")
+        return markers.fill_gaps(xyz, fs, study.max_gap_s)
 
     cluster = list(seg.cluster)
     if seg.kind == "cluster":
@@ -596,5 +604,8 @@ def run(study: Study) -> MotionStudyResult:
                          f"common low-pass: {whence}"):
                 if note not in notes:
                     notes.append(note)
+        if study.segment.kind in LANDMARK_ROLES:  # the trials are any motion: only the long axis is checked
+            poses = {n: rotations.matrix_from_quat(s.q_G_B) for n, s in out["segments"].items()}
+            checks.anatomy_from_motion(study.segment, poses, study.lab_up, sit_to_stand=False)
     return MotionStudyResult(study, tuple(notes), **out,
                              warnings=tuple(dict.fromkeys(str(w.message) for w in caught)))

@@ -185,6 +185,14 @@ def pose_measurements(study: Study, sensor_cal: characterisation.SensorCalibrati
     return np.array(f_S), np.array(up_B), clusters, frames
 
 
+def _another_units_calibration(study: Study) -> str:
+    """The words that name a reused calibration file among a failure's causes (else nothing)."""
+    if study.calibration_file is None:
+        return ""
+    return (f", or the calibration file {study.calibration_file.name} (characterisation.calibration) is "
+            "another unit's: its gravity then points wrong in S")
+
+
 def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibration,
                       poses: tuple[int, ...] | None = None,
                       lab_vertical: str | None = None) -> SegmentCalibration:
@@ -237,8 +245,8 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
         warnings.warn(
             f"eq. 1–5 leave residuals far above noise in pose(s) {', '.join(bad)}: the lab's up "
             f"axis (poses.lab_up = {[round(float(v), 3) for v in study.lab_up]}), the anatomical marker labels "
-            "or those poses are wrong; R_B_S is not to be trusted", DegenerateGeometryWarning,
-            stacklevel=2)
+            "or those poses are wrong" + _another_units_calibration(study) + "; R_B_S is not to be trusted",
+            DegenerateGeometryWarning, stacklevel=2)
     # The cluster's reference shape comes from the pose where most of its markers are seen.
     seen = [np.isfinite(clusters[i]).all(axis=2).sum() for i in use]
     never = [lab for k, lab in enumerate(study.segment.cluster)
@@ -519,11 +527,13 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
     """One delay of the gyro behind the markers over all trials [s] (04).
 
     The delay is the clock offset between the systems plus the gyro's analog-filter
-    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out.
+    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out, and so do
+    trials whose gyro does not follow their markers (:func:`checks.gyro_follows_markers`) or
+    whose files look like another trial's (:func:`checks.mispaired_trials`), each with a warning.
     """
     fs = common_rate([ik.fs for ik in imu_trials.values()], "sit-to-stand recordings")
     window = f"the delay search window ±filters.max_delay_s = ±{max_delay_s:g} s"
-    pairs, longest, disagree = [], 0.0, []
+    pairs, longest, disagree = {}, 0.0, []
     for name, mk, ik in _paired(marker_trials, imu_trials):
         x = signals.resample(mk.time, mk.omega_B, ik.time)
         y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
@@ -537,7 +547,7 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
                           DegenerateGeometryWarning, stacklevel=2)
             continue
         if checks.gyro_follows_markers(name, x, y):
-            pairs.append((x, y))
+            pairs[name] = (x, y)
         else:
             disagree.append(name)
     if not pairs and disagree:
@@ -546,8 +556,9 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
             "but in none does the gyro follow the markers (the warnings say by how much), so no delay "
             "can be estimated. Likely: the IMU is on another segment than the markers' (two units "
             "exchanged), the calibration is another unit's (characterisation.calibration, imu.sensor_id), "
-            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, or the cluster "
-            "labels are exchanged")
+            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, the cluster "
+            "labels are exchanged, or the trials' IMU files are paired with other trials' markers "
+            "(sit_to_stand.files)")
     if not pairs:
         if 2 * max_delay_s + 10 / fs > longest:
             raise StudyError(f"{window} is longer than the trials allow (the longest is "
@@ -558,8 +569,10 @@ def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[
     if max_delay_s * fs < 2:
         raise StudyError(f"{window} is under 2 IMU samples at {fs:g} Hz; set filters.max_delay_s "
                          "to at least a few samples (default 0.05 s)")
+    for name in checks.mispaired_trials(pairs, fs, max_delay_s):  # warned of; left out while others remain
+        del pairs[name]
     try:
-        return signals.estimate_lag_multi(pairs, fs, max_lag_s=max_delay_s)
+        return signals.estimate_lag_multi(list(pairs.values()), fs, max_lag_s=max_delay_s)
     except DegenerateInputError as err:
         if "edge" not in str(err):
             raise
@@ -751,8 +764,7 @@ def run(study: Study, progress: bool = False) -> ChainResult:
         for rec in trials:
             marker_trials[rec.name] = marker_kinematics(study, rec, segment_cal, cutoff_hz)
             imu_trials[rec.name] = imu_kinematics(study, rec, sensor_cal, segment_cal, cutoff_hz)
-        if study.segment.kind == "thigh":   # the check reads a thigh's extension
-            checks.anatomy_from_motion(study.segment, marker_trials, segment_cal.up_G)
+        checks.anatomy_from_motion(study.segment, marker_trials, segment_cal.up_G)
         delay_gyro, delay_accel = system_delays(study, marker_trials, imu_trials)
         arm, arm_source = lever_arm(study, marker_trials, imu_trials, delay_accel)
         comparisons = {name: compare_trial(mk, ik, delay_gyro, delay_accel, arm)

@@ -597,3 +597,203 @@ def test_a_unit_on_the_wrong_segment_is_named_with_what_the_chain_warned(tmp_pat
     assert "overlap in time in 4 sit-to-stand trial(s)" in text and "in none does the gyro follow" in text
     assert "another segment" in text and "another unit's" in text and "max_delay_s" in text
     assert "before this, the chain warned:" in text and "eq. 1–5 leave residuals" in text
+
+
+# ------------------------------------------------- issue 32: every segment's anatomy checked
+KNEE = Path(__file__).resolve().parents[1] / "data" / "knee"
+_SHANK_RIGHT = ('lateral_malleolus = "RLM", medial_malleolus = "RMM", lateral_condyle = "RLTC", '
+                'medial_condyle = "RMTC"')
+
+
+def _knee_copy(tmp_path: Path, name: str, edit) -> Path:
+    """The twin's knee session (its C3Ds linked, never copied or written) with the study file ``name``
+    passed through ``edit`` and its ground truth left out (a lab's study has none)."""
+    for c3d in KNEE.glob("*.c3d"):
+        (tmp_path / c3d.name).symlink_to(c3d)
+    text = re.sub(r'(?m)^ground_truth = .*$', "", (KNEE / name).read_text())
+    path = tmp_path / name
+    path.write_text(edit(text))
+    return path
+
+
+def _sensor_run(path: Path, sensor: str | None = None):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        pipeline.run(load_study(path, sensor=sensor))
+    return caught
+
+
+@pytest.mark.parametrize("sensor", ["thigh", "shank"])
+def test_knee_session_as_generated_raises_no_anatomy_warning(tmp_path, sensor):
+    caught = _sensor_run(_knee_copy(tmp_path, "study_knee.toml", lambda t: t), sensor)
+    assert not _of(caught, AnatomyWarning) and not _of(caught, DataQualityWarning), caught
+
+
+def test_shank_condyles_and_malleoli_swapped_is_named_by_the_shank_chain(tmp_path):
+    # the shank's y_B then runs from the condyles down to the malleoli: ~160° from up in every trial
+    # (the true shank: 8–10° in standing), where the cut-off is 45°
+    assert _SHANK_RIGHT in (KNEE / "study_shank.toml").read_text()
+    path = _knee_copy(tmp_path, "study_shank.toml", lambda t: t.replace(_SHANK_RIGHT, (
+        'lateral_malleolus = "RLTC", medial_malleolus = "RMTC", lateral_condyle = "RLM", medial_condyle = "RMM"')))
+    (message,) = _of(_sensor_run(path), AnatomyWarning)
+    assert "'right shank' (shank)" in message and "never comes within 45° of up" in message
+    assert "condyles and malleoli are swapped" in message and "'RLTC'" in message and "'RLM'" in message
+    assert "sts_natural_1" in message
+
+
+@pytest.mark.parametrize("which, edit", [
+    ("both sides left", lambda t: t.replace('side = "right"', 'side = "left"')),
+    ("lateral and medial swapped", lambda t: _swap(_swap(t, '"RLM"', '"RMM"'), '"RLTC"', '"RMTC"')),
+])
+def test_mirrored_shank_in_a_knee_session_is_named(tmp_path, which, edit):
+    # mirrored, the shank's x_B and z_B turn round its long axis, which stays up: only the sense of
+    # the turn back from its lean over the feet gives it away (the twin: cosine with +z_B 0.73–0.89
+    # per trial; mirrored −0.73 to −0.89, where the cut-off is −0.5)
+    path = _knee_copy(tmp_path, "study_knee.toml", edit)
+    (message,) = _of(_sensor_run(path, "shank"), AnatomyWarning)
+    assert "'right shank' (shank): the segment frame is mirrored" in message
+    assert "sts_fast_1" in message and "segment.side" in message and "'RLM'" in message
+    if which == "both sides left":  # the thigh says so for itself, as before
+        (thigh,) = _of(_sensor_run(path, "thigh"), AnatomyWarning)
+        assert "'right thigh'" in thigh and "mirrored" in thigh
+
+
+def _frames(yaw_deg: float, tilt_deg: np.ndarray) -> np.ndarray:
+    """ISB frames (x anterior, y up, z right) of a segment facing lab heading ``yaw_deg`` (lab z up),
+    tilted forward by ``tilt_deg`` (shape (N,)) about its z: shape (N, 3, 3)."""
+    from scipy.spatial.transform import Rotation
+
+    face = Rotation.from_euler("z", yaw_deg, degrees=True) * Rotation.from_matrix(
+        [[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # B's x, y, z along lab x, z, −y
+    return (face * Rotation.from_euler("z", -np.asarray(tilt_deg)[:, None], degrees=True)).as_matrix()
+
+
+@pytest.mark.parametrize("kind", ["foot", "pelvis"])
+def test_foot_and_pelvis_upside_down_are_named_and_upright_pass(kind):
+    # a flat foot or an upright pelvis raises nothing; turned over (a foot's side wrong, a pelvis'
+    # right and left ASIS swapped: y_B = z_B × x_B flips with z_B) the warning names the segment
+    from imubio import checks
+    from imubio.study import LANDMARKS, SegmentSpec
+
+    seg = SegmentSpec(name=f"right {kind}", side="right", cluster=(), kind=kind,
+                      landmarks={r: r.upper() for r in LANDMARKS[kind]})
+    tilt = 15.0 * np.sin(np.linspace(0, np.pi, 200))   # a pelvis' lean in a rise, a foot's roll
+    upright = {"walk_1": _frames(30.0, tilt)}
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        checks.anatomy_from_motion(seg, upright, np.array([0.0, 0.0, 1.0]))
+    over = {n: R @ np.diag([1.0, -1.0, -1.0]) for n, R in upright.items()}
+    with pytest.warns(AnatomyWarning, match=f"'right {kind}' \\({kind}\\): its long axis y_B .* never comes") as w:
+        checks.anatomy_from_motion(seg, over, np.array([0.0, 0.0, 1.0]))
+    assert "walk_1" in str(w[0].message) and ("HEEL" in str(w[0].message) or "RIGHT_ASIS" in str(w[0].message))
+
+
+# ------------------------------------------------- issue 32: a trial paired with another's files
+FOUR = TwinConfig.small(imu_source="csv", n_poses=5, seed=3232, natural_rise_s=(1.8, 2.0, 2.3), fast_rise_s=(0.9,))
+
+
+@pytest.fixture(scope="module")
+def four_trials(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bad_input_four")
+    generate(root, FOUR, progress=False)
+    return root
+
+
+def test_trials_paired_with_each_others_imu_files_are_named_and_left_out(four_trials, tmp_path):
+    # natural rises 1 and 2 with their IMU files exchanged: each follows its markers at zero delay
+    # (two rises of one subject), but its own lag is 96 and −81 ms where the others' are 7.0–8.2 ms
+    # (floor 10 ms, window ±50 ms), so both are named and sit out: the study's delay is then the
+    # other two trials' alone
+    _, caught = _run(four_trials)
+    assert not _of(caught, DataQualityWarning), caught
+    root = _copy(four_trials, tmp_path, lambda t: _swap(t, '"sts_natural_1_imu.csv"', '"sts_natural_2_imu.csv"'))
+    result, caught = _run(root)
+    dragged = [m for m in _of(caught, DataQualityWarning) if "drags the study's delay" in m]
+    assert sorted(re.search(r"trial '(\w+)'", m).group(1) for m in dragged) == ["sts_natural_1", "sts_natural_2"]
+    assert all("another trial's" in m and "sits out of the delay" in m and "sit_to_stand.files" in m for m in dragged)
+    text = (root / "study.toml").read_text()
+    two = re.sub(r'\{ c3d = "sts_natural_[12].c3d", csv = "sts_natural_[12]_imu.csv" \}, ', "", text)
+    assert two.count("sts_natural") == 2, two
+    # the same marker cut-off (residual analysis would choose it over these two trials alone)
+    (root / "study.toml").write_text(two.replace("[filters]", f"[filters]\nmarker_cutoff_hz = {result.cutoff_hz!r}"))
+    alone, _ = _run(root)
+    assert result.delay_gyro_s == pytest.approx(alone.delay_gyro_s, abs=1e-9)
+
+
+def test_a_slow_and_a_fast_rise_exchanged_are_told_from_a_broken_channel(four_trials, tmp_path):
+    # natural rise 2 and the fast rise exchanged: their gyro does not follow the markers at all
+    # (RMS difference ≥ the motion), and the warning names another trial's file among the causes
+    root = _copy(four_trials, tmp_path, lambda t: _swap(t, '"sts_natural_2_imu.csv"', '"sts_fast_1_imu.csv"'))
+    _, caught = _run(root)
+    named = [m for m in _of(caught, DataQualityWarning) if "does not follow the markers" in m]
+    assert {"sts_natural_2", "sts_fast_1"} <= {re.search(r"trial '(\w+)'", m).group(1) for m in named}
+    assert all("another trial's" in m for m in named)
+
+
+# ------------------------------------------------- issue 32: the gyro's units from the turns
+@pytest.mark.parametrize("logged, given, says", [
+    ("deg/s", 'units = "SI"', 'set imu.gyro_units = "deg/s"'),
+    ("rad/s", 'accel_units = "m/s^2"\ngyro_units = "deg/s"', 'set imu.gyro_units = "rad/s"'),
+])
+def test_gyro_units_wrong_are_named_from_the_turns(twin, tmp_path, logged, given, says):
+    # the static set's IMU converted to m/s² and the gyro to `logged`; read in the other gyro unit,
+    # each 360° turn integrates to 57.3 times (or 1/57.3 of) its angle (within 25 %: the
+    # accelerometer's check's band), where "0 usable turns" said nothing of units; as logged, it runs
+    from imubio import sensor
+
+    root = _copy(twin, tmp_path)
+    study = load_study(root / "study.toml")
+    per = np.degrees(1.0) if logged == "deg/s" else 1.0
+    for labels, spec, f in ((study.imu.accel_channels, sensor.ADXL203, 1.0),
+                            (study.imu.gyro_channels, sensor.ADXRS150, per)):
+        _edit_csvs(root, "characterisation_imu.csv", lambda t: t.assign(
+            **{lab: f * (t[lab] - spec.nominal_zero) / spec.nominal_sensitivity for lab in labels}))
+    text = (root / "study.toml").read_text()
+    (root / "wrong.toml").write_text(text.replace('units = "V"', given))
+    (root / "right.toml").write_text(text.replace('units = "V"', f'accel_units = "m/s^2"\ngyro_units = "{logged}"'))
+    pipeline.characterise_sensor(load_study(root / "right.toml"))
+    with pytest.raises(StudyError, match=re.escape(says)) as err:
+        pipeline.characterise_sensor(load_study(root / "wrong.toml"))
+    ratio = float(re.search(r", ([\d.e+-]+) times characterisation.turn_angle_deg", str(err.value)).group(1))
+    assert 0.75 < ratio / (np.degrees(1.0) if logged == "deg/s" else np.radians(1.0)) < 1.25
+
+
+# ------------------------------------------------- issue 32: the smaller points
+def test_a_missing_study_file_given_as_an_argument_is_not_blamed_on_imubio_study(tmp_path, monkeypatch, capsys):
+    from imubio.__main__ import main
+
+    monkeypatch.delenv("IMUBIO_STUDY", raising=False)
+    (tmp_path / "study.toml").write_text("")
+    assert main(["run", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.toml' does not exist" in err and "holds study.toml" in err and "IMUBIO_STUDY" not in err
+    monkeypatch.setenv("IMUBIO_STUDY", str(tmp_path / "nope.toml"))
+    with pytest.raises(StudyError, match=r"\(IMUBIO_STUDY\) does not exist"):
+        load_study()
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args", [["run", "STUDY", "--jobs", "0"], ["cohort", "STUDY", "--workers", "0"],
+                                  ["run", "STUDY", "--jobs", "-2"]])
+def test_zero_jobs_or_workers_are_refused_before_anything_runs(tmp_path, capsys, args):
+    from imubio.__main__ import main
+
+    study = tmp_path / "study.toml"
+    study.write_text("")
+    with pytest.raises(SystemExit) as code:
+        main([str(study) if a == "STUDY" else a for a in args] + ["--out", str(tmp_path / "out")])
+    assert code.value.code == 2 and "fewer than 1" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_a_symlink_to_a_folder_is_named_as_a_link(tmp_path):
+    from imubio.run_folders import RunError, check_target
+
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with pytest.raises(RunError, match="is a symbolic link") as err:
+        check_target(tmp_path / "link")
+    assert str(tmp_path / "real") in str(err.value) and "is a file" not in str(err.value)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(RunError, match="is a file, not a folder"):
+        check_target(tmp_path / "file")
