@@ -176,8 +176,9 @@ def allan_deviation(rate, fs: float, *, per_decade: int = 8, max_fraction: float
         raise ImubioError(f"allan_deviation: sample rate {fs!r} Hz; expected a positive number")
     if x.size < 100:
         raise ImubioError(f"allan_deviation: {x.size} samples ({x.size / fs:.3g} s at {fs:g} Hz); the Allan "
-                          "deviation needs a long still recording of the sensor alone (at least 100 samples), 10 minutes "
-                          "or more (better an hour or two): in a study, give it as [noise] files = [...] (docs/noise.md)")
+                          "deviation needs a long still recording of the sensor alone (at least 100 samples), "
+                          "10 minutes or more (better an hour or two): in a study, give it as [noise] files = [...] "
+                          "(docs/noise.md)")
     if not np.isfinite(x).all():
         k = int(np.flatnonzero(~np.isfinite(x))[0])
         raise ImubioError(f"allan_deviation: sample {k} is not finite; cut or fill the gap first")
