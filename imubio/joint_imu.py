@@ -28,6 +28,17 @@ this module uses. Per trial:
      whatever the knee's internal rotation is in the seated start, it is taken as zero,
      and the angles carry that bias through the trial; flexion is barely touched, as it
      is about the (horizontal) medio-lateral axis itself.
+   * ``heading="flexion_axis"`` (no markers): so that the joint's flexion axis, identified from
+     the two gyros during the trial (:func:`flexion_axis`, :func:`imubio.hinge_axis.hinge_axes`;
+     Seel, Raisch and Schauer 2014, *IMU-based joint angle measurement for gait analysis*,
+     Sensors 14:6891), is one line in space: first pointed the same way from both segments
+     over the still start (:func:`flexion_axis_turn`), then the turn and both axes refined
+     together over the trial up to any gyro's rail (:func:`imubio.hinge_axis.hinge_heading`).
+     The axis is a physical line, wherever the segments' frames put their own axes, so the
+     seated rotation is not assumed. It needs the trial to move the joint, and it costs what
+     the movement leaves undetermined: a shank that stays near vertical (8–24° on the twin's
+     rises) turns its axis about its own long axis almost as the heading does, so the turn is
+     off by 0.02–2.4° on the twin's natural rises (docs/joint_angles.md).
 
 3. **Joint angles** by the ISB JCS (:func:`imubio.joints.joint_angles`) from the two IMU
    segments and from the two marker segments (``segment_pose``), on the proximal
@@ -48,16 +59,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from imubio import joints, metrics, rotations, signals
+from imubio import hinge_axis, joints, metrics, rotations, signals
 from imubio.errors import AnatomyWarning, DataQualityWarning, DegenerateInputError, StudyError
 from imubio.orientation import heading_offset, orientation_vqf, remove_heading_offset
 
-__all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "compare_joint_trial",
+__all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "flexion_axis",
+           "flexion_axis_turn", "compare_joint_trial",
            "compare_joint", "joint_table", "peak_flexion_agreement", "compare_session", "unclipped",
            "joint_figures"]
 
 #: How the two IMUs' headings are made to agree (module notes).
-HEADINGS = ("markers", "parallel_axes")
+HEADINGS = ("markers", "parallel_axes", "flexion_axis")
 #: The leading samples where both segments turn slower than this are the still start [°/s].
 STILL_OMEGA_DPS = 10.0
 #: Samples before the first one above ``STILL_OMEGA_DPS`` left out of the still start [s].
@@ -263,13 +275,137 @@ def _heading(R_E_Ba, R_E_Bb, mask):
 def _parallel_axes_turn(R_E_Bp, R_E_Bd, mask):
     """The turn about the vertical [rad] that makes D's z axis, on the horizontal plane,
     parallel to P's (circular mean over mask)."""
-    zp, zd = R_E_Bp[mask][:, :2, 2], R_E_Bd[mask][:, :2, 2]
-    ang = np.arctan2(zp[:, 1], zp[:, 0]) - np.arctan2(zd[:, 1], zd[:, 0])
-    horizontal = np.minimum(np.linalg.norm(zp, axis=1), np.linalg.norm(zd, axis=1))
+    return _horizontal_turn(R_E_Bp[mask][:, :, 2], R_E_Bd[mask][:, :, 2], "the medio-lateral axes",
+                            "parallel_axes")
+
+
+def _horizontal_turn(a_E, b_E, what: str, heading: str) -> float:
+    """The turn about the vertical [rad] that makes the directions b_E (M, 3), on the horizontal
+    plane, parallel to a_E (M, 3): the circular mean over the samples where both are within 60°
+    of the horizontal (nearer the vertical their heading is ill-defined)."""
+    a, b = a_E[:, :2], b_E[:, :2]
+    ang = np.arctan2(a[:, 1], a[:, 0]) - np.arctan2(b[:, 1], b[:, 0])
+    horizontal = np.minimum(np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1))
     if not (horizontal > 0.5).any():
-        raise DegenerateInputError("the medio-lateral axes are not near horizontal at the still start; "
-                                   "'parallel_axes' cannot match the headings there: use heading='markers'")
+        raise DegenerateInputError(f"{what} are not near horizontal at the still start; "
+                                   f"{heading!r} cannot match the headings there: use heading='markers'")
     return float(np.angle(np.mean(np.exp(1j * ang[horizontal > 0.5]))))
+
+
+#: Samples within this of a rail flag are left out of the flexion axis's fit [s]: the clipped
+#: rate breaks the hinge constraint, and the filters' edges smear it.
+RAIL_GUARD_S = 0.02
+
+
+def _gyro_on(result, name: str, time: np.ndarray) -> np.ndarray:
+    """The calibrated gyro of trial ``name`` (ω_S, (N, 3) [rad/s]) on ``time`` (optical clock),
+    linear between IMU samples; NaN outside the recording and within :data:`RAIL_GUARD_S` of the
+    chain's rail flags (where it keeps them)."""
+    t_imu, fs, omega_S, _ = result.imu_in_si(name)
+    omega_S = np.array(omega_S, float)
+    imu = getattr(result, "imu", None)
+    flags = getattr(imu.get(name), "saturated", None) if isinstance(imu, dict) else None
+    if flags is not None and len(flags) == len(t_imu):
+        guard = int(np.ceil(RAIL_GUARD_S * fs))
+        near = np.convolve(np.asarray(flags, float), np.ones(2 * guard + 1), mode="same") > 0
+        omega_S[near] = np.nan
+    return np.column_stack([np.interp(time, t_imu, omega_S[:, k], left=np.nan, right=np.nan) for k in range(3)])
+
+
+def flexion_axis(proximal, distal, name: str) -> hinge_axis.HingeAxes:
+    """The joint's flexion axis in each sensor's frame from the two gyros over trial ``name``
+    (:func:`imubio.hinge_axis.hinge_axes`; Seel, Raisch and Schauer 2014, Sensors 14:6891).
+
+    The fit uses the proximal IMU's samples where either segment moves (|ω| above
+    :data:`STILL_OMEGA_DPS`: still samples carry only the gyros' noise), the distal gyro
+    interpolated onto them, samples near a rail left out. It starts from each segment's
+    medio-lateral axis carried into its sensor by R_B_S, and each axis found is pointed the
+    same way (to the subject's right, +z of the segment frames).
+
+    Parameters
+    ----------
+    proximal, distal : imubio.contract.ChainResult
+        The chains' results on the two segments' studies; both name the trial ``name``.
+    name : str
+
+    Returns
+    -------
+    imubio.hinge_axis.HingeAxes
+        ``j1_S1`` in the proximal sensor's frame, ``j2_S2`` in the distal one's (unit).
+
+    Raises
+    ------
+    DegenerateInputError
+        The trial does not move the joint enough to determine the axis.
+    """
+    t_imu = np.asarray(proximal.imu_in_si(name)[0], float)
+    omega_p, omega_d = _gyro_on(proximal, name, t_imu), _gyro_on(distal, name, t_imu)
+    fastest = np.fmax(np.linalg.norm(omega_p, axis=1), np.linalg.norm(omega_d, axis=1))
+    moving = np.degrees(np.nan_to_num(fastest)) > STILL_OMEGA_DPS
+    if moving.sum() < hinge_axis.MIN_SAMPLES:
+        raise DegenerateInputError(f"trial {name!r}: the segments move (above {STILL_OMEGA_DPS:g} °/s) in only "
+                                   f"{int(moving.sum())} IMU samples; heading='flexion_axis' identifies the "
+                                   "joint's axis from its movement: use a trial that moves the joint, or "
+                                   "heading='markers'")
+    medio_lateral = [np.asarray(res.R_B_S_of(name), float).T @ [0.0, 0.0, 1.0] for res in (proximal, distal)]
+    try:
+        fit = hinge_axis.hinge_axes(omega_p[moving], omega_d[moving], guess1_S1=medio_lateral[0],
+                                    guess2_S2=medio_lateral[1])
+    except DegenerateInputError as err:
+        raise DegenerateInputError(f"trial {name!r}: {err}") from None
+    j1 = hinge_axis.point_along(fit.j1_S1, medio_lateral[0])
+    j2 = hinge_axis.point_along(fit.j2_S2, medio_lateral[1])
+    return hinge_axis.HingeAxes(j1, j2, fit.rms_residual, fit.n_samples, fit.steps)
+
+
+def flexion_axis_turn(R_E_Bp, R_E_Bd, j1_Bp, j2_Bd, mask) -> float:
+    """The turn about the vertical [rad] that makes the flexion axis seen from the distal
+    segment point, on the horizontal plane, as seen from the proximal one (circular mean over
+    ``mask``): the heading of ``heading="flexion_axis"``.
+
+    Parameters
+    ----------
+    R_E_Bp, R_E_Bd : ndarray, shape (N, 3, 3) — the two IMU segments in their filters' earth frames
+    j1_Bp, j2_Bd : ndarray, shape (3,) — the flexion axis in each segment's frame
+        (``R_B_S @ j`` of :func:`flexion_axis`'s axes)
+    mask : ndarray of bool, shape (N,) — the samples to match over (the still start)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> R_p = np.eye(3)[None]
+    >>> R_d = Rotation.from_euler("z", [30.0], degrees=True).as_matrix()  # the shank's filter 30° off
+    >>> round(float(np.degrees(flexion_axis_turn(R_p, R_d, [1.0, 0, 0], [1.0, 0, 0], [True]))), 6)
+    -30.0
+    """
+    mask = np.asarray(mask, bool)
+    a = np.asarray(R_E_Bp, float)[mask] @ np.asarray(j1_Bp, float)
+    b = np.asarray(R_E_Bd, float)[mask] @ np.asarray(j2_Bd, float)
+    return _horizontal_turn(a, b, "the flexion axis's directions", "flexion_axis")
+
+
+def _flexion_axis_heading(proximal, distal, name, R_E_Bp, R_E_Bd, still_mask, saturated
+                          ) -> hinge_axis.HingeHeading:
+    """``heading="flexion_axis"``: the axes from the gyros (:func:`flexion_axis`), the heading
+    that points them one way over the still start (:func:`flexion_axis_turn`), both refined over
+    the trial by :func:`imubio.hinge_axis.hinge_heading`. The refinement stops at the first rail:
+    after a clipped rate the filter's orientation is off by what the rail cut."""
+    axes = flexion_axis(proximal, distal, name)
+    j1_Bp = np.asarray(proximal.R_B_S_of(name), float) @ axes.j1_S1
+    j2_Bd = np.asarray(distal.R_B_S_of(name), float) @ axes.j2_S2
+    finite = np.isfinite(R_E_Bp).all(axis=(1, 2)) & np.isfinite(R_E_Bd).all(axis=(1, 2))
+    start = flexion_axis_turn(R_E_Bp, R_E_Bd, j1_Bp, j2_Bd, still_mask & finite)
+    before_rail = np.cumsum(saturated) == 0
+    try:
+        fit = hinge_axis.hinge_heading(R_E_Bp[finite & before_rail], R_E_Bd[finite & before_rail], j1_Bp, j2_Bd,
+                                       turn_rad=start)
+    except DegenerateInputError as err:
+        raise DegenerateInputError(f"trial {name!r}: {err}; heading='flexion_axis' needs the joint to move "
+                                   "before any gyro clips: use heading='markers'") from None
+    right = [0.0, 0.0, 1.0]                   # both axes to the subject's right, as z of the segment frames
+    return hinge_axis.HingeHeading(hinge_axis.point_along(fit.j1_B1, right), hinge_axis.point_along(fit.j2_B2, right),
+                                   fit.turn_rad, fit.turn_sd_rad, fit.rms_residual_rad)
 
 
 def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", heading: str = "markers",
@@ -283,8 +419,8 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
         session (e.g. thigh and shank for the knee); both name the trial ``name``.
     name : str
     joint : {"knee", "hip", "ankle"}
-    heading : {"markers", "parallel_axes"}
-        How the two IMUs' headings are made to agree (:data:`HEADINGS`).
+    heading : {"markers", "parallel_axes", "flexion_axis"}
+        How the two IMUs' headings are made to agree (:data:`HEADINGS`, module notes).
     offline : bool
         VQF's acausal variant.
 
@@ -317,6 +453,7 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     still = still_start(time, np.column_stack(rates), name)
     mask = np.zeros(len(time), bool)
     mask[still] = True
+    saturated = _saturated_on(proximal, name, t_p, time) | _saturated_on(distal, name, t_d, time)
     if heading == "markers":
         ok = mask & np.isfinite(R_G_Bp).all(axis=(1, 2)) & np.isfinite(R_G_Bd).all(axis=(1, 2))
         ok &= np.isfinite(R_E_Bp).all(axis=(1, 2)) & np.isfinite(R_E_Bd).all(axis=(1, 2))
@@ -326,9 +463,12 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
         # each IMU segment's heading against its marker segment; the distal one turned by
         # the difference, so that the relative heading is the markers'
         turn = _heading(R_E_Bd, R_G_Bd, ok) - _heading(R_E_Bp, R_G_Bp, ok)
-    else:
+    elif heading == "parallel_axes":
         ok = mask & np.isfinite(R_E_Bp).all(axis=(1, 2)) & np.isfinite(R_E_Bd).all(axis=(1, 2))
         turn = -_parallel_axes_turn(R_E_Bp, R_E_Bd, ok)
+    else:
+        fit = _flexion_axis_heading(proximal, distal, name, R_E_Bp, R_E_Bd, mask, saturated)
+        turn = -fit.turn_rad
     q_Bd = rotations.quat_from_matrix(np.where(np.isfinite(R_E_Bd), R_E_Bd, np.eye(3)))
     R_E_Bd_turned = rotations.matrix_from_quat(remove_heading_offset(q_Bd, turn))
     R_E_Bd_turned[~np.isfinite(R_E_Bd).all(axis=(1, 2))] = np.nan
@@ -343,7 +483,6 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     if used.sum() < 3:
         raise DegenerateInputError(f"trial {name!r}: fewer than 3 samples with joint angles from both "
                                    "the IMUs and the markers; nothing to compare")
-    saturated = _saturated_on(proximal, name, t_p, time) | _saturated_on(distal, name, t_d, time)
     return JointTrial(name, joint, side, heading, time, ang_imu, ang_mk, used, still,
                       float(np.degrees(np.angle(np.exp(-1j * turn)))), saturated)
 
