@@ -123,6 +123,55 @@ def test_parallel_axes_heading_costs_the_seated_rotation(thigh, shank, by_marker
         assert t.metrics()["internal_rotation_rmse_deg"] > 5 * m.metrics()["internal_rotation_rmse_deg"]
 
 
+def test_flexion_axis_heading_needs_no_markers_and_costs_far_less(thigh, shank, by_markers):
+    # the knee's axis from the gyros (Seel 2014) sets the heading: no seated rotation assumed.
+    # Measured on the committed twin (docs/joint_angles.md): internal rotation 0.08, 0.46 and
+    # 2.46° RMSE on the natural rises (parallel axes: 15.9–17.3°); the third misses the 1° goal,
+    # its shank tilting 8–24° only, which leaves the heading and the axis's turn about the
+    # shank's long axis nearly one unknown
+    by_axis = joint_imu.compare_joint(thigh, shank, heading="flexion_axis")
+    blind = joint_imu.compare_joint(thigh, shank, heading="parallel_axes")
+    natural = _natural(thigh)
+    got = joint_imu.joint_table(by_axis).loc[natural]
+    parallel = joint_imu.joint_table(blind).loc[natural]
+    rotation = got["internal_rotation_rmse_deg"]
+    assert (rotation <= KNEE_GOALS_DEG["internal_rotation"]).sum() >= 2, got
+    assert rotation.max() <= 3.0 and (rotation < parallel["internal_rotation_rmse_deg"] / 5).all(), got
+    for angle in ("flexion", "adduction"):
+        assert (got[f"{angle}_rmse_deg"] <= parallel[f"{angle}_rmse_deg"]).all(), (angle, got, parallel)
+    # the turn is off by the rotation's bias: it is the only thing the heading changes
+    for name in natural:
+        off = by_axis[name].heading_turn_deg - by_markers[name].heading_turn_deg
+        assert abs(off) == pytest.approx(rotation[name], abs=0.3), (name, off)
+
+
+def test_flexion_axis_points_to_the_right_in_both_segments(thigh, shank):
+    for name in _natural(thigh):
+        axes = joint_imu.flexion_axis(thigh, shank, name)
+        j1_B = thigh.R_B_S_of(name) @ axes.j1_S1
+        j2_B = shank.R_B_S_of(name) @ axes.j2_S2
+        # within about 15° of each segment's medio-lateral axis (the study's frames are not the
+        # joint's: on the twin the thigh's runs to the trochanter, the shank's follows the malleoli)
+        assert j1_B[2] > np.cos(np.radians(15)) and j2_B[2] > np.cos(np.radians(15)), (name, j1_B, j2_B)
+
+
+def test_flexion_axis_refuses_a_trial_that_does_not_move(thigh, shank):
+    class Still:
+        def __init__(self, result):
+            self._r = result
+
+        def __getattr__(self, attr):
+            return getattr(self._r, attr)
+
+        def imu_in_si(self, name):
+            t, fs, omega, f = self._r.imu_in_si(name)
+            return t, fs, np.zeros_like(omega), f
+
+    name = _natural(thigh)[0]
+    with pytest.raises(DegenerateInputError, match="flexion_axis"):
+        joint_imu.flexion_axis(Still(thigh), Still(shank), name)
+
+
 def test_peak_flexion_bland_altman_across_trials(thigh, by_markers):
     natural = {n: by_markers[n] for n in _natural(thigh)}
     ba = joint_imu.peak_flexion_agreement(natural)
