@@ -375,7 +375,7 @@ def flexion_axis_turn(R_E_Bp, R_E_Bd, j1_Bp, j2_Bd, mask) -> float:
     >>> import numpy as np
     >>> from scipy.spatial.transform import Rotation
     >>> R_p = np.eye(3)[None]
-    >>> R_d = Rotation.from_euler("z", [30.0], degrees=True).as_matrix()  # the shank's filter 30° off
+    >>> R_d = Rotation.from_euler("z", [[30.0]], degrees=True).as_matrix()  # the shank's filter 30° off
     >>> round(float(np.degrees(flexion_axis_turn(R_p, R_d, [1.0, 0, 0], [1.0, 0, 0], [True]))), 6)
     -30.0
     """
