@@ -14,8 +14,11 @@ sensor's mounting: the segment's rate of turn |ω|, from the gyro and from the m
 
 The offset then holds the gyro's filter lag too, so the study's delay search
 (``filters.max_delay_s``) finds what is left, near zero. ``imu.time_offset_s`` gives the
-offset instead. A still recording (a static pose) has no turn to correlate: its first IMU
-sample is put at its first marker frame, which is all a still pose needs.
+offset instead, and a pulse both systems recorded (``imu.sync_column`` in the IMU file,
+``imu.optical_sync`` in the C3D's analogs) gives it as the difference of their rising edges.
+A still recording (a static pose) has no turn to correlate: its first IMU sample is put at its
+first marker frame, which is all a still pose needs. Files of two recordings are refused: their
+|ω| match at no offset, or match in shape (two rises look alike) but not in speed.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ import numpy as np
 
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError
 
-__all__ = ["ClockOffset", "find_offset", "trial_imu", "GRID_HZ", "CUTOFF_HZ", "STILL_DPS", "MIN_R"]
+__all__ = ["ClockOffset", "find_offset", "offset_for", "rising_edge", "trial_imu", "GRID_HZ", "CUTOFF_HZ",
+           "STILL_DPS", "MIN_R", "SPEED_RATIO"]
 
 #: The coarse search's grid [Hz]: fine enough that the fine search (±2 steps) starts within
 #: 10 ms; coarse enough that an hour's IMU file is a few hundred thousand samples.
@@ -36,8 +40,9 @@ GRID_HZ = 100.0
 CUTOFF_HZ = 6.0
 #: Below this peak |ω| [°/s] a recording is still: no offset can be measured from it.
 STILL_DPS = 20.0
-#: The correlation of the two |ω| at the offset found must reach this; a trial's IMU and
-#: markers of two different recordings correlate near 0, the same one above 0.9.
+#: The correlation of the two |ω| at the offset found must reach this: one recording's reach
+#: 0.98–1.00 on the twin and BROAD; unrelated movements stay far below (two rises, though, reach
+#: 0.86: :data:`SPEED_RATIO` tells them apart).
 MIN_R = 0.6
 #: The gyro's peak |ω| over the markers' must lie within this (calibrated gyros agree within a
 #: few %; the nominal scale of an uncalibrated one within 10 %; another trial's files differ 2×).
