@@ -16,9 +16,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: platform name → pip's --platform tags (a wheel for any of them installs there)
+#: platform name → pip's --platform tags (a wheel for any of them installs there). Linux: glibc 2.28
+#: (RHEL 8, Debian 10) and newer, so every manylinux_2_x up to 28 (pip matches the tags it is given
+#: exactly; deno's wheel is manylinux_2_27).
 PLATFORMS = {
-    "linux": ["manylinux_2_28_x86_64", "manylinux_2_17_x86_64", "manylinux2014_x86_64", "linux_x86_64"],
+    "linux": [f"manylinux_2_{minor}_x86_64" for minor in range(28, 16, -1)] + ["manylinux2014_x86_64",
+                                                                             "linux_x86_64"],
     "macos": ["macosx_14_0_arm64"],
     "windows": ["win_amd64"],
 }
