@@ -34,6 +34,10 @@ from imubio.c3d import Trial
 from imubio.errors import CSVError, DataQualityWarning, TRCError
 from imubio.imu_files import TableLayout, _Table
 
+#: No optical system samples slower than this [Hz]; a marker table's time that implies a slower
+#: one is in milliseconds (120 Hz in ms steps by 8.33, which as seconds is 0.12 Hz).
+MIN_MARKER_RATE_HZ = 5.0
+
 __all__ = ["MARKER_UNITS", "read_trc", "write_trc", "read_marker_csv", "TRC_KEYS"]
 
 #: Length units a marker file may be in, and metres per unit.
@@ -393,6 +397,10 @@ def read_marker_csv(path: str | os.PathLike, layout: TableLayout, unit: str = "m
         if time.size < 2:
             raise CSVError(f"{path}: one row and no rate_hz; give the layout's rate_hz")
         rate = float(1.0 / np.median(np.diff(time)))
+        if rate < MIN_MARKER_RATE_HZ and layout.time_unit == "s":
+            raise CSVError(f"{path}: the time column {layout.time_column!r} steps by {1 / rate:.4g} (median), which "
+                           f"in seconds is a {rate:.3g} Hz marker system; no optical system is that slow: the time "
+                           "looks like milliseconds, so set time_unit = \"ms\" under [optical.layout]")
     xyz = np.stack([np.column_stack([table.numbers(table.names[axes[a]]) for a in "xyz"])
                     for axes in columns.values()], axis=1) * to_m
     xyz[np.isnan(xyz).any(axis=2)] = np.nan

@@ -130,6 +130,17 @@ def test_marker_csv_one_header_row(tmp_path):
     assert trial.points[0, 0].tolist() == [1.0, 2.0, 3.0] and np.isnan(trial.points[1]).all()
 
 
+def test_marker_csv_time_in_milliseconds_is_named(tmp_path):
+    # 120 Hz in ms: steps of 8.33, not whole numbers, so only the implied 0.12 Hz system gives it away
+    p = tmp_path / "m.csv"
+    rows = "".join(f"{k * 1000 / 120:.3f},{k},2,3\n" for k in range(50))
+    p.write_text("time_s,toe_x,toe_y,toe_z\n" + rows)
+    with pytest.raises(CSVError, match='0.12 Hz marker system.*set time_unit = "ms"'):
+        read_marker_csv(p, TableLayout(), unit="m")
+    trial = read_marker_csv(p, TableLayout(time_unit="ms"), unit="m")
+    assert trial.point_rate == pytest.approx(120.0, rel=1e-3)
+
+
 def test_marker_csv_missing_axis(tmp_path):
     p = tmp_path / "m.csv"
     p.write_text("time_s,toe_x,toe_y\n0,1,2\n")
