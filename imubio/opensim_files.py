@@ -144,14 +144,7 @@ def write_orientations_sto(path: str | os.PathLike, time: Sequence[float], colum
         text[~ok] = "nan"
         cells.append([",".join(row) for row in text.tolist()])
     lines = [f"DataRate={float(rate_hz):.6f}", "DataType=Quaternion", "version=3", "OpenSimVersion=4.6"]
-    for key, value in (header or {}).items():
-        if "=" in key or "\n" in str(value) or not key.strip():
-            raise TableError(f"{path}: header line {key!r}={value!r} cannot be written as key=value")
-        lines.append(f"{key}={value}")
-    lines += ["endheader", "\t".join(["time", *columns])]
-    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells)]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return _write_storage(path, lines, header, columns, t, cells)
 
 
 def _header_and_rows(path: Path) -> tuple[dict, list[str], int]:
@@ -321,14 +314,7 @@ def write_mot(path: str | os.PathLike, time: Sequence[float], columns: Mapping[s
         cells.append(text.tolist())
     lines = [path.stem, "version=1", f"nRows={t.size}", f"nColumns={len(columns) + 1}",
              f"inDegrees={'yes' if in_degrees else 'no'}"]
-    for key, value in (header or {}).items():
-        if "=" in key or "\n" in str(value) or not key.strip():
-            raise TableError(f"{path}: header line {key!r}={value!r} cannot be written as key=value")
-        lines.append(f"{key}={value}")
-    lines += ["endheader", "\t".join(["time", *columns])]
-    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells)]
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return path
+    return _write_storage(path, lines, header, columns, t, cells)
 
 
 def _xml_text(value) -> str:
@@ -398,3 +384,16 @@ def write_imu_ik_setup(path: str | os.PathLike, *, model_file: str, orientations
          "space-fixed XYZ angles [rad] from the files' ground to OpenSim's: the heading turn (imubio)"),
         ("orientations_file", orientations_file, "the sensors' orientations, quaternions"),
     ])
+
+
+def _write_storage(path: Path, lines: list[str], header, columns, t: np.ndarray, cells: list) -> Path:
+    """An OpenSim storage file (.sto, .mot): ``lines`` then the ``key=value`` header, ``endheader``,
+    the column names and one tab-separated row a time [s]."""
+    for key, value in (header or {}).items():
+        if "=" in key or "\n" in str(value) or not key.strip():
+            raise TableError(f"{path}: header line {key!r}={value!r} cannot be written as key=value")
+        lines.append(f"{key}={value}")
+    lines += ["endheader", "\t".join(["time", *columns])]
+    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells)]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
