@@ -48,7 +48,7 @@ def inspect_any(path: str | os.PathLike) -> str:
 
     vendor = match_vendor(path) if suffix not in (".trc", ".toml") else None
     if vendor is not None:
-        return _vendor(path, vendor) + ("\n" + _hdf5(path) if vendor == "apdm" else "")
+        return _vendor(path, vendor)[0] + ("\n" + _hdf5(path) if vendor == "apdm" else "")
     if suffix in (".h5", ".hdf5", ".hdf") or head.startswith(b"\x89HDF"):
         return _hdf5(path)
     if suffix == ".trc":
@@ -65,31 +65,22 @@ def inspect_json(path: str | os.PathLike) -> dict:
     """:func:`inspect_any` for scripts: ``file``, ``kind``, ``report`` (the text), and for a
     vendor's file ``vendor``, ``rate_hz``, ``samples``, ``clock``, ``channels`` and ``imu_lines``
     (the ``[imu]`` lines to paste)."""
-    import warnings
-
-    from imubio.vendor_files import match_vendor, read_vendor
+    from imubio.vendor_files import match_vendor
 
     path = Path(path)
     text = inspect_any(path)
     kind = next((ln.split(": ", 1)[1] for ln in text.splitlines() if ln.startswith("Kind: ")), "")
     out = {"file": str(path), "kind": kind, "report": text}
     vendor = match_vendor(path) if path.suffix.lower() not in (".trc", ".toml") else None
-    if vendor is not None and "Read it with" in text:
-        device = next((ln.split('"')[1] for ln in text.splitlines() if ln.strip().startswith("device = ")), None)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            rec = read_vendor(path, vendor, device=device)
-        lines = text.splitlines()
-        start = lines.index("  [imu]")
-        out.update(vendor=vendor, rate_hz=rec.fs, samples=len(rec.time), clock=rec.clock,
-                   channels=list(rec.columns), device=device,
-                   imu_lines=[ln.strip() for ln in lines[start:] if ln.strip() and not ln.strip().startswith("#")])
+    if vendor is not None:
+        out.update(_vendor(path, vendor)[1])
     return out
 
 
 # ------------------------------------------------------------------------------ vendors' files
-def _vendor(path: Path, vendor: str) -> str:
-    """What a vendor's reader makes of ``path``, and the ``[imu]`` lines that read it."""
+def _vendor(path: Path, vendor: str) -> tuple[str, dict]:
+    """What a vendor's reader makes of ``path`` and the ``[imu]`` lines that read it: the report,
+    and the same facts for scripts (empty when the file does not read as the vendor's)."""
     import warnings
 
     from imubio.vendor_files import VENDORS, read_vendor
@@ -109,7 +100,7 @@ def _vendor(path: Path, vendor: str) -> str:
                 rec = read_vendor(path, vendor, device=device)
     except ImubioError as err:
         out.append(f"Read as {vendor}: no — {err}")
-        return "\n".join(out) + "\n"
+        return "\n".join(out) + "\n", {}
     span = rec.time[-1] - rec.time[0]
     out.append(f"Clock: {rec.clock}; {len(rec.time)} samples at {rec.fs:.6g} Hz ({span:.4g} s)"
                + (f"; the header says {rec.header_rate_hz:g} Hz" if rec.header_rate_hz else ""))
@@ -124,13 +115,15 @@ def _vendor(path: Path, vendor: str) -> str:
     out.append(f"Gyro: median |ω| {np.nanmedian(w):.3g} °/s, 99th percentile {np.nanpercentile(w, 99):.4g} °/s")
     if rec.orientation is not None:
         out.append("Orientation: the vendor's quaternion is in the file (kept for the outlook notebook)")
+    imu_lines = ["[imu]", f"source = \"{vendor}\""] + ([f"device = \"{device}\""] if device is not None else [])
     out.append("Read it with (in the study file):")
-    out.append("  [imu]")
-    out.append(f"  source = \"{vendor}\"")
+    out += [f"  {ln}" for ln in imu_lines]
     if device is not None:
-        out.append(f"  device = \"{device}\"   # the file holds several sensors; pick yours")
+        out[-1] += "   # the file holds several sensors; pick yours"
     out.append(f"  # and in each trial: {{ c3d = \"….c3d\", imu = \"{path.name}\" }}")
-    return "\n".join(out) + "\n"
+    facts = {"vendor": vendor, "rate_hz": rec.fs, "samples": len(rec.time), "clock": rec.clock,
+             "channels": list(rec.columns), "device": device, "imu_lines": imu_lines}
+    return "\n".join(out) + "\n", facts
 
 
 def _first_device(path: Path, vendor: str, message: str) -> str | None:
