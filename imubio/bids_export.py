@@ -26,14 +26,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from imubio import __version__, rotations
-from imubio.run_folders import RUN_MANIFEST, check_target, swap_into_place, target_lock, work_folder
+from imubio.run_folders import RUN_MANIFEST, Written, check_target, swap_into_place, target_lock, work_folder
 
 __all__ = ["export_bids", "BIDS_VERSION"]
 
@@ -103,14 +102,12 @@ def export_bids(study, out_dir: str | os.PathLike, *, chains: dict | None = None
 def _write(session, chains: dict, out: Path, progress: bool) -> list[str]:
     from imubio.recordings import load_markers
 
-    written: list[Path] = []
+    written = Written(out, "export", progress)
 
     def put(path: Path, text: str) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")
-        written.append(path)
-        if progress:
-            print(f"imubio export: wrote {path.relative_to(out)}", file=sys.stderr)
+        written(path)
 
     import tomllib
 

@@ -22,8 +22,8 @@ Raw values are stored in the units the recordings are logged in (the study's
 ``"rad/s"``, ``"deg/s"``), so the file calibrates the logger's numbers as they are. In
 memory (:class:`~imubio.characterisation.SensorCalibration`) raw values are as
 :func:`imubio.recordings.load_imu` gives them (volts and counts as logged; g and °/s
-already in SI): the factor between the two is :data:`imubio.study.ACCEL_UNITS` /
-:data:`~imubio.study.GYRO_UNITS`.
+already in SI): the factor between the two is :data:`imubio.units.ACCEL_UNITS` /
+:data:`~imubio.units.GYRO_UNITS`.
 
 :func:`read_calibration` reads either format (told apart by their keys) and refuses, with
 a :class:`~imubio.errors.CalibrationFileError` naming the file, a file with missing keys,
@@ -44,7 +44,7 @@ import numpy as np
 
 from imubio.characterisation import AccelCalibration, GyroBias, GyroCalibration, SensorCalibration
 from imubio.errors import CalibrationFileError, DataQualityWarning
-from imubio.study import ACCEL_UNITS, GYRO_UNITS
+from imubio.units import ACCEL_UNITS, GYRO_UNITS, LOCAL_GRAVITY
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "KIND", "IMUCAL_FORMAT_VERSION", "write_calibration",
            "write_imucal", "read_calibration"]
@@ -129,7 +129,7 @@ def _matrix(a) -> list:
 
 def write_calibration(cal: SensorCalibration, path: str | os.PathLike, *, accel_units: str,
                       gyro_units: str, sensor_id: str | None = None, session: dict | None = None,
-                      date: str | None = None, g: float = 9.81,
+                      date: str | None = None, g: float = LOCAL_GRAVITY,
                       channels: tuple[tuple[str, ...], tuple[str, ...]] | None = None) -> Path:
     """Write a characterisation as imubio's calibration file (JSON).
 

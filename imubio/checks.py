@@ -30,6 +30,7 @@ import numpy as np
 
 from imubio.errors import AnatomyWarning, DataQualityWarning, StudyError
 from imubio.study import ImuSpec, SegmentSpec
+from imubio.units import ACCEL_UNITS, LOCAL_GRAVITY, STANDARD_GRAVITY
 
 #: A sit-to-stand moves the thigh's long axis by about 80°; a trial under this does not count.
 MIN_TRIAL_MOTION_DEG = 20.0
@@ -142,7 +143,7 @@ def _g_of(accel_raw: np.ndarray, zero: float, sens: float) -> float:
     return float(np.median(np.linalg.norm((accel_raw - zero) / sens, axis=1)))
 
 
-def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: float = 9.81) -> None:
+def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: float = LOCAL_GRAVITY) -> None:
     """Check that a static recording's accelerometer reads about 1 g in the units ``imu`` (the
     study's ``[imu]``) gives.
 
@@ -162,7 +163,6 @@ def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: f
     """
     from imubio import sensor
     from imubio.recordings import sensor_specs
-    from imubio.study import ACCEL_UNITS
 
     accel_spec, _ = sensor_specs(imu)
     unit = imu.accel_units
@@ -172,7 +172,7 @@ def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: f
     volts = sensor.spec_by_name(imu.accel_model)
     raw = accel / (ACCEL_UNITS[unit] or 1.0)  # the numbers as the file holds them
     reads = {"V": _g_of(raw, volts.nominal_zero, volts.nominal_sensitivity),
-             "m/s^2": _g_of(raw, 0.0, 1.0), "g": _g_of(raw, 0.0, 1.0 / 9.80665)}
+             "m/s^2": _g_of(raw, 0.0, 1.0), "g": _g_of(raw, 0.0, 1.0 / STANDARD_GRAVITY)}
     per_axis = ", ".join(_fmt(v) for v in np.median(raw, axis=0))
     head = (f"{what}: at rest the accelerometer channels {list(imu.accel_channels)} read "
             f"|f| ≈ {_fmt(seen)} m/s² as imu.accel_units = {unit!r} (median values {per_axis})"

@@ -30,7 +30,7 @@ from typing import ClassVar
 import numpy as np
 import pandas as pd
 
-__all__ = ["ALIGNMENTS", "METRIC_COLUMNS", "TRIAL_KEYS", "ChainResult", "peak_norm"]
+__all__ = ["ALIGNMENTS", "METRIC_COLUMNS", "TRIAL_KEYS", "ChainResult", "clock_figures", "peak_norm"]
 
 #: The two chains, by how R_B_S is found.
 ALIGNMENTS = ("static_poses", "motion")
@@ -43,6 +43,14 @@ METRIC_COLUMNS = ("trial", "stage", "quantity", "axis", "unit", "rmse", "r", "n"
 #: and the trial's duration [s].
 TRIAL_KEYS = ("omega_B_rmse_deg_s", "omega_B_r", "samples_compared", "saturated_samples",
               "omega_B_peak_imu_deg_s", "omega_B_peak_markers_deg_s", "delay_gyro_s", "duration_s")
+
+
+def clock_figures(imu) -> dict:
+    """A trial's IMU (either chain's) on its own clock: the offset found (IMU minus optical [s])
+    and how; nothing for one clock."""
+    if imu.clock_offset_s is None:
+        return {}
+    return {"imu_clock_offset_s": imu.clock_offset_s, "imu_clock": imu.clock}
 
 
 def peak_norm(x: np.ndarray) -> float:

@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from imubio import suite
+from imubio.units import STANDARD_GRAVITY
 
 PROJECT_ROOT = suite.current().root
 
@@ -198,7 +199,7 @@ def allan_deviation(channels, kind: str):
     """
     from imubio.characterisation.noise import FLICKER_FACTOR
 
-    scale, unit = (1e6 / 9.80665, "µg") if kind == "accel" else (np.degrees(1.0), "°/s")
+    scale, unit = (1e6 / STANDARD_GRAVITY, "µg") if kind == "accel" else (np.degrees(1.0), "°/s")
     sel = [c for c in channels if c.kind == kind]
     if not sel:
         raise ValueError(f"no {kind!r} channels to draw; channels have kinds "

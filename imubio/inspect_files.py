@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import ImubioError
+from imubio.units import STANDARD_GRAVITY
 
 #: Lines read from a text table to describe it (the whole file is not needed).
 SAMPLE_LINES = 400
@@ -110,7 +111,7 @@ def _vendor(path: Path, vendor: str) -> tuple[str, dict]:
     out.append(f"Channels read: {', '.join(rec.columns)}")
     f = np.linalg.norm(rec.accel, axis=1)
     w = np.degrees(np.linalg.norm(rec.gyro, axis=1))
-    out.append(f"Accelerometer: median |f| {np.nanmedian(f):.4g} m/s² ({np.nanmedian(f) / 9.80665:.3g} g; "
+    out.append(f"Accelerometer: median |f| {np.nanmedian(f):.4g} m/s² ({np.nanmedian(f) / STANDARD_GRAVITY:.3g} g; "
                "about 1 g at rest means the units are right)")
     out.append(f"Gyro: median |ω| {np.nanmedian(w):.3g} °/s, 99th percentile {np.nanpercentile(w, 99):.4g} °/s")
     if rec.orientation is not None:

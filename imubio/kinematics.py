@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from imubio.errors import DegenerateInputError
 from imubio.rotations import quat_conjugate, quat_multiply, quat_unwrap, skew
 from imubio.signals import _check_fs, derivative
+from imubio.units import LOCAL_GRAVITY
 
 __all__ = [
     "angular_velocity",
@@ -281,7 +282,7 @@ def point_acceleration(
 
 
 def specific_force_from_trajectory(
-    p_G: ArrayLike, R_G_B: ArrayLike, fs: float, g: float = 9.81, up_G: ArrayLike | None = None
+    p_G: ArrayLike, R_G_B: ArrayLike, fs: float, g: float = LOCAL_GRAVITY, up_G: ArrayLike | None = None
 ) -> NDArray[np.float64]:
     """Specific force of a point from its trajectory, expressed in the segment frame.
 

@@ -34,10 +34,11 @@ import numpy as np
 import pandas as pd
 
 from imubio import alignment, checks, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
-from imubio.contract import ChainResult, peak_norm
+from imubio.contract import ChainResult, clock_figures, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
-from imubio.study import LANDMARKS, RAW_UNITS, Recording, Study
+from imubio.study import LANDMARKS, Recording, Study
 from imubio.unit import characterise_sensor
+from imubio.units import RAW_UNITS
 
 __all__ = ["ImuRates", "SegmentMotion", "MotionComparison", "MotionStudyResult", "STAGES",
            "LANDMARK_ROLES", "imu_rates", "segment_orientation", "choose_cutoff", "align",
@@ -84,13 +85,6 @@ class ImuRates:
     saturated: np.ndarray | None = None
     clock: str = "optical"
     clock_offset_s: float | None = None
-
-
-def clock_figures(imu) -> dict:
-    """An IMU on its own clock: the offset found (IMU minus optical [s]) and how; nothing for one clock."""
-    if imu.clock_offset_s is None:
-        return {}
-    return {"imu_clock_offset_s": imu.clock_offset_s, "imu_clock": imu.clock}
 
 
 def imu_rates(study: Study, rec: Recording) -> ImuRates:

@@ -33,6 +33,7 @@ import warnings
 import numpy as np
 
 from imubio.errors import DataQualityWarning, DegenerateInputError, ImubioError, StudyError
+from imubio.units import LOCAL_GRAVITY, STANDARD_GRAVITY
 
 #: |ω| below this [°/s] in 95 % of the samples: the segment does not turn.
 STILL_DEG_S = 5.0
@@ -59,7 +60,7 @@ def _magnitude(w: np.ndarray) -> np.ndarray:
 
 
 def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, accel_units: str,
-                  g: float = 9.81) -> None:
+                  g: float = LOCAL_GRAVITY) -> None:
     """Refuse an accelerometer whose unit the data contradict; warn of a dead channel.
 
     A moving segment's specific force is gravity plus its own acceleration, so over a trial
@@ -96,7 +97,7 @@ def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, acc
     if 0.5 * g <= seen <= 2.0 * g:
         return
     hint = ""
-    for factor, unit in ((9.80665, "g"), (1 / 9.80665, "m/s^2")):
+    for factor, unit in ((STANDARD_GRAVITY, "g"), (1 / STANDARD_GRAVITY, "m/s^2")):
         if unit != accel_units and 0.5 * g <= seen * factor <= 2.0 * g:
             hint = f": the values look like {unit}; set imu.accel_units = \"{unit}\" in the study file"
     raise StudyError(f"{where}: the accelerometer's median |f| over the trial is {_fmt(seen)} m/s² as "

@@ -38,7 +38,6 @@ import json
 import os
 import re
 import shutil
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +57,7 @@ from imubio.opensim_files import (
     write_orientations_sto,
 )
 from imubio.orientation import heading_offset, remove_heading_offset
-from imubio.run_folders import RUN_MANIFEST, check_target, swap_into_place, target_lock, work_folder
+from imubio.run_folders import RUN_MANIFEST, Written, check_target, swap_into_place, target_lock, work_folder
 
 __all__ = ["HEADINGS", "SessionTrial", "session_columns", "heading_base", "session_orientations",
            "export_session"]
@@ -425,12 +424,7 @@ def _write_session(session, chains, out: Path, columns: dict, R_O_G, up_G, headi
     """Every file of the session's export into ``out`` (the work folder); returns their names."""
     from imubio.recordings import load_markers
 
-    written: list[Path] = []
-
-    def say(path: Path) -> None:
-        written.append(path)
-        if progress:
-            print(f"imubio export: wrote {path.name}", file=sys.stderr)
+    written = say = Written(out, "export", progress)
 
     frame_note = (f"ground O of OpenSim (y up) from the lab frame G: p_O = R_O_G p_G, R_O_G = "
                   f"{format_rotation(R_O_G)} (up_G = {np.round(np.asarray(up_G, float), 9).tolist()})")

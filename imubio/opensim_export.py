@@ -45,7 +45,7 @@ from imubio import rotations
 from imubio.errors import StudyError
 from imubio.marker_files import write_trc
 from imubio.opensim_files import format_rotation, opensim_from_lab, write_orientations_sto
-from imubio.run_folders import RUN_MANIFEST, check_target, swap_into_place, target_lock, work_folder
+from imubio.run_folders import RUN_MANIFEST, Written, check_target, swap_into_place, target_lock, work_folder
 from imubio.study import Study, load_study
 
 __all__ = ["SegmentOrientations", "segment_orientations", "export_opensim", "MANIFEST"]
@@ -200,16 +200,9 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
 def _write_export(study: Study, result, out: Path, column: str, R_O_G, up_G, frame_note: str,
                   progress: bool) -> list[str]:
     """Every file of the export into ``out`` (the work folder); returns their names."""
-    import sys
-
     from imubio.recordings import load_markers
 
-    written: list[Path] = []
-
-    def say(path: Path) -> None:
-        written.append(path)
-        if progress:
-            print(f"imubio export: wrote {path.name}", file=sys.stderr)
+    written = say = Written(out, "export", progress)
 
     common = {"imubio_frame": "orientation of each body's segment frame B (ISB: x anterior, y proximal, "
                               "z right = the OpenSim body's axes) in " + frame_note,

@@ -28,7 +28,7 @@ from imubio import alignment, characterisation, checks, kinematics, markers, mot
 from imubio.c3d import Trial
 from imubio.clocks import trial_imu
 from imubio.comparison import EDGE_S, STAGE, TrialComparison, compare_trial, pooled_metrics  # noqa: F401 (04)
-from imubio.contract import ChainResult
+from imubio.contract import ChainResult, clock_figures
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.recordings import ImuSignals, common_rate, load_markers, sensor_specs
 from imubio.rests import find_rests, stillest_window
@@ -40,6 +40,7 @@ from imubio.unit import (  # noqa: F401 (the notebooks' 01 steps)
     characterise_sensor,
     noise_recording,
 )
+from imubio.units import LOCAL_GRAVITY
 
 #: Shortest guard band either side of a saturated sample, left out of the metrics too [s];
 #: the band widens to one period of the low-pass cut-off, over which the filter smears.
@@ -390,7 +391,7 @@ def choose_marker_cutoff(study: Study, cutoffs: np.ndarray | None = None
 
 
 def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCalibration,
-                      cutoff_hz: float, g: float = 9.81) -> MarkerKinematics:
+                      cutoff_hz: float, g: float = LOCAL_GRAVITY) -> MarkerKinematics:
     """Thigh orientation, ω_B and COM specific force of one trial from the cluster (03).
 
     Markers are gap-filled (up to ``max_gap_s``), fitted to the cluster reference frame
@@ -671,7 +672,7 @@ class StudyResult(ChainResult):
 
     def trial_figures(self) -> dict[str, dict]:
         """Per trial: ``TrialComparison.figures`` and the gyro's delay (the study's) [s]."""
-        return {name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s, **motion.clock_figures(self.imu[name])}
+        return {name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s, **clock_figures(self.imu[name])}
                 for name, c in self.comparisons.items()}
 
     def R_B_S_of(self, name: str) -> np.ndarray:

@@ -23,7 +23,8 @@ from imubio.imu_files import (
     require_finite,
     uniform_rate,
 )
-from imubio.study import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS, ImuSpec, Recording
+from imubio.study import ImuSpec, Recording
+from imubio.units import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS
 from imubio.vendor_files import read_vendor
 
 #: Relative difference below which two sample rates count as the same rate.

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from imubio import figures
+from imubio.units import STANDARD_GRAVITY
 
 #: Significant digits of every printed number.
 DIGITS = 5
@@ -79,8 +80,8 @@ def accel_table(calibrations: dict, units: str = "V") -> pd.DataFrame:
     ``calibrations`` maps a method name to its ``SensorCalibration``. Volts are shown as
     the datasheet does (V, mV/g); an IMU in SI units shows zeros in m/s² and plain gains.
     """
-    heads, scale = {"V": (("zero [V]", "sensitivity [mV/g]"), 9.80665e3),
-                    "counts": (("zero [counts]", "sensitivity [counts/g]"), 9.80665)}.get(
+    heads, scale = {"V": (("zero [V]", "sensitivity [mV/g]"), STANDARD_GRAVITY * 1e3),
+                    "counts": (("zero [counts]", "sensitivity [counts/g]"), STANDARD_GRAVITY)}.get(
         units, (("zero [m/s²]", "gain [1]"), 1.0))  # in SI the gain is a plain ratio
     return pd.DataFrame({
         (m, q): v for m, cal in calibrations.items() for q, v in (

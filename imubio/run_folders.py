@@ -16,6 +16,7 @@ import fcntl
 import hashlib
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -24,6 +25,24 @@ from imubio.errors import ImubioError
 
 #: The suite folder (a clone, an ``imubio init`` folder, or the installed copy: :mod:`imubio.suite`).
 PROJECT_ROOT = suite.current().root
+
+
+class Written(list):
+    """The files a writer puts into its work folder ``root``, in order; called with each path.
+
+    With ``progress`` each is said on stderr as ``imubio {what}: wrote {path under root}``; the call
+    returns the path, so ``say(write_x(...))`` both writes and records.
+    """
+
+    def __init__(self, root: Path, what: str, progress: bool):
+        super().__init__()
+        self.root, self.what, self.progress = Path(root), what, progress
+
+    def __call__(self, path: Path) -> Path:
+        self.append(path)
+        if self.progress:
+            print(f"imubio {self.what}: wrote {Path(path).relative_to(self.root)}", file=sys.stderr)
+        return path
 
 
 class RunError(ImubioError):

@@ -8,7 +8,7 @@ the conversion volts ⇄ physical units.
 Every quantity is stored in SI: specific force in m/s², angular rate in
 rad/s, sensitivities in V/(m/s²) and V/(rad/s), noise densities in
 (m/s²)/√Hz and (rad/s)/√Hz. Datasheet values quoted in "g" are converted with
-the *standard* gravity :data:`STANDARD_GRAVITY` = 9.80665 m/s² (the unit "g"
+the *standard* gravity :data:`imubio.units.STANDARD_GRAVITY` = 9.80665 m/s² (the unit "g"
 of the datasheets, a definition, not the local gravity of a lab; the math in
 :mod:`imubio.calibration` takes the local ``g`` as a keyword instead).
 
@@ -23,9 +23,9 @@ import numpy as np
 
 from imubio.errors import DegenerateInputError, StudyError
 from imubio.signals import true_runs
+from imubio.units import STANDARD_GRAVITY
 
 __all__ = [
-    "STANDARD_GRAVITY",
     "AnalogSensorSpec",
     "ADXL203",
     "ADXRS150",
@@ -35,9 +35,6 @@ __all__ = [
     "saturated_samples",
     "filter_lag_s",
 ]
-
-#: Standard gravity [m/s²]: the unit "g" of the datasheets (unit conversion only).
-STANDARD_GRAVITY = 9.80665
 
 _DEG = np.pi / 180.0
 

@@ -33,6 +33,7 @@ import numpy as np
 from imubio import study_schema, suite
 from imubio.errors import StudyError
 from imubio.imu_files import TableLayout
+from imubio.units import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS, STANDARD_GRAVITY
 
 #: The suite folder (:mod:`imubio.suite`) and its twin study, the notebooks' default.
 PROJECT_ROOT = suite.current().root
@@ -61,12 +62,6 @@ LANDMARKS = {
 }
 #: Segment kinds the static-pose chain (eq. 1–5, :mod:`imubio.pipeline`) builds B for.
 STATIC_POSE_KINDS = ("thigh", "shank")
-#: Units an IMU channel may be given in, and the factor to SI (None: raw output — volts through
-#: the sensor model, counts through the nominal scale — calibrated by the characterisation).
-ACCEL_UNITS = {"V": None, "counts": None, "m/s^2": 1.0, "g": 9.80665}
-GYRO_UNITS = {"V": None, "counts": None, "rad/s": 1.0, "deg/s": np.pi / 180.0}
-#: Raw units: what the characterisation (or a calibration file) turns into SI.
-RAW_UNITS = ("V", "counts")
 _RECORDING_KEYS = tuple(study_schema.RECORDING)
 #: The keys of a recording that hold its markers (any one of them; see :mod:`imubio.marker_files`).
 MARKER_FILE_KEYS = ("c3d", "trc", "markers_csv")
@@ -705,7 +700,7 @@ def _imu(reader: _Reader, table: dict) -> ImuSpec:
                          f"imu.source is {source!r}")
     time_column = reader.get(table, "imu.csv_time_column", str, "time_s")
     (accel_scale, accel_rails), (gyro_scale, gyro_rails) = (
-        _counts_scale(reader, table, "accel", accel_units, "g", 9.80665),
+        _counts_scale(reader, table, "accel", accel_units, "g", STANDARD_GRAVITY),
         _counts_scale(reader, table, "gyro", gyro_units, "dps", np.pi / 180.0))
     return ImuSpec(
         source=source,

@@ -14,6 +14,7 @@ import warnings
 import numpy as np
 
 from imubio.errors import ImubioError, LabelError
+from imubio.units import STANDARD_GRAVITY
 
 __all__ = ["check_study"]
 
@@ -82,7 +83,7 @@ def _recording(study, kind: str, rec) -> str:
         sig = load_imu(study.imu, rec)
         parts = [f"IMU {len(sig.time)} samples at {sig.fs:.6g} Hz ({(sig.time[-1] - sig.time[0]):.4g} s)"]
         if study.imu.accel_units not in ("V", "counts"):
-            parts.append(f"median |f| {np.median(np.linalg.norm(sig.accel_raw, axis=1)) / 9.80665:.3g} g")
+            parts.append(f"median |f| {np.median(np.linalg.norm(sig.accel_raw, axis=1)) / STANDARD_GRAVITY:.3g} g")
         if kind not in ("characterisation", "noise") and rec.markers_file is not None:
             trial = load_markers(rec)
             missing = [lab for lab in study.segment.cluster if lab not in trial.point_labels]

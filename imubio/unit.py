@@ -19,6 +19,7 @@ from imubio.errors import CalibrationFileError, DegenerateInputError, StudyError
 from imubio.recordings import ImuSignals, join, load_imu, sensor_specs
 from imubio.run_folders import file_sha256
 from imubio.study import Study
+from imubio.units import LOCAL_GRAVITY
 
 __all__ = ["characterisation_recording", "characterise_sensor", "session_sections", "calibration_figures",
            "noise_recording", "characterise_noise",
@@ -35,7 +36,7 @@ def characterisation_recording(study: Study) -> ImuSignals:
     return join([load_imu(imu, rec) for rec in study.characterisation], "characterisation files")
 
 
-def characterise_sensor(study: Study, g: float = 9.81, accel_method: str = "tilt_robust"
+def characterise_sensor(study: Study, g: float = LOCAL_GRAVITY, accel_method: str = "tilt_robust"
                         ) -> characterisation.SensorCalibration:
     """Offsets, sensitivities and gyro axes from the static characterisation set (01).
 
@@ -198,7 +199,7 @@ def session_record(study: Study, cal: characterisation.SensorCalibration, fs: fl
 
 def write_session_calibration(study: Study, folder: str | os.PathLike,
                               cal: characterisation.SensorCalibration | None = None, *,
-                              date: str | None = None, g: float = 9.81) -> tuple[Path, Path]:
+                              date: str | None = None, g: float = LOCAL_GRAVITY) -> tuple[Path, Path]:
     """Characterise a study's sensor and write ``calibration.json`` and ``calibration_imucal.json``.
 
     Parameters

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from imubio import characterisation, rotations, signals
-from imubio.sensor import STANDARD_GRAVITY
+from imubio.units import STANDARD_GRAVITY
 
 #: The accuracy each notebook must show on the twin (``docs/goals.md``, the "goal now" column).
 GOALS = {
@@ -43,6 +43,10 @@ GOALS = {
     "noise_bias_instability_pct": 25.0,
     "noise_intervals_missing_truth": 0,
 }
+#: The knee's goals on every natural rise of a twin session, headings from the markers
+#: (``docs/goals.md``, ``docs/joint_angles.md``): RMSE of each ISB angle against the truth [°].
+#: A joint's goals, apart from :data:`GOALS` (the one-sensor study's, one figure of merit each).
+KNEE_GOALS_DEG = {"flexion": 0.5, "adduction": 1.0, "internal_rotation": 1.0}
 
 
 def accel_defined_frame(K: np.ndarray) -> np.ndarray:

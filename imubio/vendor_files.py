@@ -27,10 +27,10 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import CSVError, DegenerateGeometryWarning, LabelError, TableError
+from imubio.units import STANDARD_GRAVITY as G
 
 __all__ = ["Vendor", "VENDORS", "VendorRecording", "read_vendor", "match_vendor"]
 
-G = 9.80665
 #: A channel's unit, as imubio names it, and the factor to SI.
 _TO_SI = {"m/s^2": 1.0, "g": G, "rad/s": 1.0, "deg/s": np.pi / 180}
 #: How vendors write those units (after lower-casing and dropping spaces).

@@ -148,3 +148,16 @@ def test_no_import_circle_in_imubio():
 
     circles = [m for m in graph if reaches(m, m, set())]
     assert not circles, f"modules that import themselves back: {circles}"
+
+
+def test_gravity_has_one_home():
+    # 9.80665 (the unit g) and 9.81 (a lab's default gravity) as numbers in code live in
+    # imubio/units.py only; docstrings and doctests may quote them (they are strings to ast)
+    homes = []
+    for path in (ROOT / "imubio").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, float) \
+                    and node.value in (9.80665, 9.81, 9.80665e3):
+                homes.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert all(h.startswith("imubio/units.py:") for h in homes), homes
+    assert len(homes) == 2, homes

@@ -14,9 +14,7 @@ from imubio.errors import DegenerateInputError, StudyError
 from imubio.study import load_study
 
 KNEE = Path(__file__).resolve().parents[1] / "data" / "knee"
-#: The knee goals on every natural rise, headings from the markers (issue 19): flexion,
-#: ab/adduction, internal rotation RMSE [°].
-KNEE_GOALS_DEG = {"flexion": 0.5, "adduction": 1.0, "internal_rotation": 1.0}
+KNEE_GOALS_DEG = validation.KNEE_GOALS_DEG
 
 
 def _run(name):
@@ -67,7 +65,7 @@ def test_knee_markers_and_imus_agree_with_the_true_knee(thigh, by_markers):
         mk = np.sqrt(np.mean((t.angles_markers[t.used] - ref) ** 2, axis=0))
         imu = np.sqrt(np.mean((t.angles_imu[t.used] - ref) ** 2, axis=0))
         assert (mk < 0.2).all(), (name, mk)
-        assert imu[0] <= 0.5 and (imu[1:] <= 1.0).all(), (name, imu)
+        assert (imu <= list(KNEE_GOALS_DEG.values())).all(), (name, imu)
 
 
 def _true_knee_in_long_shank_frames(shank, name):
@@ -107,7 +105,7 @@ def test_a_shank_keeping_its_long_axis_meets_the_goals_against_its_own_truth(thi
         mk = np.sqrt(np.mean((t.angles_markers[t.used] - ref) ** 2, axis=0))
         imu = np.sqrt(np.mean((t.angles_imu[t.used] - ref) ** 2, axis=0))
         assert (mk < 0.2).all(), (name, mk)
-        assert imu[0] <= KNEE_GOALS_DEG["flexion"] and (imu[1:] <= 1.0).all(), (name, imu)
+        assert (imu <= list(KNEE_GOALS_DEG.values())).all(), (name, imu)
 
 
 def test_parallel_axes_heading_costs_the_seated_rotation(thigh, shank, by_markers):

@@ -11,6 +11,7 @@ import numpy as np
 
 from imubio.errors import DegenerateInputError
 from imubio.sensor import ADXL203, AnalogSensorSpec
+from imubio.units import LOCAL_GRAVITY
 
 _AXES = "xyz"
 
@@ -122,7 +123,7 @@ def accel_six_position(
     mean_V: np.ndarray,
     *,
     method: str = "tilt_robust",
-    g: float = 9.81,
+    g: float = LOCAL_GRAVITY,
     spec: AnalogSensorSpec = ADXL203,
 ) -> AccelCalibration:
     """Accelerometer offsets, sensitivities and cross-axis terms from static poses.

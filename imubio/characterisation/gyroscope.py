@@ -11,6 +11,7 @@ import numpy as np
 
 from imubio.characterisation.accelerometer import AccelCalibration, _SensitivityMatrix
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError
+from imubio.units import LOCAL_GRAVITY
 
 _AXES = "xyz"
 
@@ -220,7 +221,7 @@ def gyro_from_turns(
     angle_rad: float = 2 * np.pi,
     accel_f_S: np.ndarray | None = None,
     *,
-    g: float = 9.81,
+    g: float = LOCAL_GRAVITY,
     accel: AccelCalibration | None = None,
     refine_axis: bool = True,
 ) -> GyroCalibration:

@@ -40,6 +40,7 @@ from scipy.optimize import nnls
 from scipy.special import erf
 
 from imubio.errors import ImubioError
+from imubio.units import STANDARD_GRAVITY
 
 __all__ = ["AllanDeviation", "NoiseParameters", "ChannelNoise", "allan_deviation", "noise_parameters",
            "characterise_channels", "noise_table", "FLICKER_FACTOR", "CI_3SIGMA"]
@@ -330,7 +331,8 @@ def characterise_channels(accel_S: np.ndarray, gyro_S: np.ndarray, fs: float, *,
 
 
 #: Display units: (factor from SI, unit) for densities, bias instability and rate random walk.
-_DISPLAY = {"accel": ((1e6 / 9.80665, "µg/√Hz"), (1e6 / 9.80665, "µg"), (1e6 / 9.80665, "µg/√s")),
+_UG = 1e6 / STANDARD_GRAVITY  # m/s² → µg
+_DISPLAY = {"accel": ((_UG, "µg/√Hz"), (_UG, "µg"), (_UG, "µg/√s")),
             "gyro": ((np.degrees(1.0), "(°/s)/√Hz"), (np.degrees(1.0) * 3600, "°/h"),
                      (np.degrees(1.0), "(°/s)/√s"))}
 

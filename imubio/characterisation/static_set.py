@@ -20,7 +20,8 @@ from imubio.characterisation.accelerometer import (
 from imubio.characterisation.gyroscope import GyroBias, GyroCalibration, gyro_bias, gyro_from_turns
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, SaturationWarning
 from imubio.rests import check_recording, find_rests
-from imubio.sensor import ADXL203, ADXRS150, STANDARD_GRAVITY, AnalogSensorSpec, saturation_mask
+from imubio.sensor import ADXL203, ADXRS150, AnalogSensorSpec, saturation_mask
+from imubio.units import LOCAL_GRAVITY, STANDARD_GRAVITY
 
 _AXES = "xyz"
 
@@ -100,7 +101,7 @@ def characterise(
     gyro_V: np.ndarray,
     fs: float,
     turn_angle_deg: float = 360.0,
-    g: float = 9.81,
+    g: float = LOCAL_GRAVITY,
     *,
     accel_method: str = "tilt_robust",
     accel_spec: AnalogSensorSpec = ADXL203,
@@ -265,7 +266,7 @@ def characterise_sections(
     fs: float,
     sections: dict,
     turn_angle_deg: float = 360.0,
-    g: float = 9.81,
+    g: float = LOCAL_GRAVITY,
     *,
     accel_method: str = "tilt_robust",
     accel_spec: AnalogSensorSpec = ADXL203,

@@ -25,6 +25,7 @@ from imubio import rotations, signals
 from imubio.errors import DegenerateInputError, StudyError
 from imubio.orientation.filters import orientation_madgwick, orientation_vqf
 from imubio.orientation.scoring import error_angles
+from imubio.units import LOCAL_GRAVITY
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -97,7 +98,7 @@ def _check_still(name: str, s, n: int) -> slice:
 
 
 def strapdown_position(f_S: ArrayLike, q_E_S: ArrayLike, fs: float, still_start: slice,
-                       still_end: slice, *, gravity: str = "rests", g: float = 9.81) -> Strapdown:
+                       still_end: slice, *, gravity: str = "rests", g: float = LOCAL_GRAVITY) -> Strapdown:
     """Position by strapdown integration between a still start and a still end.
 
     ``v̇_E = R_E_S f_S + g_E`` is integrated (trapezoid) from the last sample of

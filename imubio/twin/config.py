@@ -8,6 +8,7 @@ from dataclasses import MISSING, dataclass, field, fields
 import numpy as np
 
 from imubio.errors import ImubioError
+from imubio.units import LOCAL_GRAVITY
 
 __all__ = ["TwinConfig"]
 
@@ -75,7 +76,7 @@ class TwinConfig:
     subject_height_m: float = 1.72
     subject_mass_kg: float = 72.0
     com_fraction: float = 0.4095      # thigh COM from the hip; de Leva (1996) male (female 0.3612)
-    g: float = 9.81
+    g: float = LOCAL_GRAVITY
     # --- markers (Optotrak 3020-like)
     marker_noise_m: float = 1.0e-4
     marker_noise_depth_m: float = 1.5e-4
