@@ -182,11 +182,12 @@ def rising_edge(time: np.ndarray, pulse: np.ndarray, where: str) -> float:
 def _sync_offset(study, rec, sig) -> ClockOffset:
     """The offset from a pulse both systems recorded (``imu.sync_column``, ``imu.optical_sync``)."""
     from imubio.c3d import read_c3d
+    from imubio.recordings import parsed
 
     if rec.c3d is None:
         raise DegenerateInputError(f"trial {rec.name!r}: imu.optical_sync names a C3D analog channel, but the "
                                    "trial's markers are not in a C3D file")
-    trial = read_c3d(rec.c3d)
+    trial = parsed(read_c3d, rec.c3d)
     pulse = trial.analogs_of([study.imu.optical_sync])[:, 0]
     t_opt = rising_edge(trial.analog_time, pulse, f"trial {rec.name!r}, {rec.c3d.name} {study.imu.optical_sync!r}")
     t_imu = rising_edge(sig.time, sig.sync, f"trial {rec.name!r}, IMU column {study.imu.sync_column!r}")

@@ -30,7 +30,7 @@ from imubio.clocks import trial_imu
 from imubio.comparison import EDGE_S, STAGE, TrialComparison, compare_trial, pooled_metrics  # noqa: F401 (04)
 from imubio.contract import ChainResult, clock_figures
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError, warnings_kept_on_failure
-from imubio.recordings import ImuSignals, common_rate, load_markers, sensor_specs
+from imubio.recordings import ImuSignals, common_rate, each_file_read_once, load_markers, sensor_specs
 from imubio.rests import find_rests, stillest_window
 from imubio.study import Recording, Study
 from imubio.unit import (  # noqa: F401 (the notebooks' 01 steps)
@@ -753,6 +753,11 @@ def run(study: Study, progress: bool = False) -> ChainResult:
     >>> bool(result.pooled_metrics().loc["omega_B", "r"] > 0.99)
     True
     """
+    with each_file_read_once():
+        return _run(study, progress)
+
+
+def _run(study: Study, progress: bool) -> ChainResult:
     checks.recording_lists(study)
     if study.alignment == "motion":  # no static poses: R_B_S and the lag from the movement
         return motion.run(study)

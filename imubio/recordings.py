@@ -3,11 +3,21 @@
 The readers (``imubio.imu_files``, ``imubio.c3d``) know the file formats; this module knows
 the study's specs: which channels are the IMU, in which units, which file holds which
 recording. It takes the specs (``ImuSpec``, ``Recording``), never the whole study. No math here.
+
+Within :func:`each_file_read_once` (a chain's run opens it) every file is parsed once, however
+many steps read it: the parsed record is kept, keyed by the file's path, size and modification
+time and the reader's arguments, with its arrays made read-only so no step can change what
+another reads.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import dataclasses
+import os
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +39,56 @@ from imubio.vendor_files import read_vendor
 
 #: Relative difference below which two sample rates count as the same rate.
 RATE_TOLERANCE = 1e-4
+
+#: The records parsed in the current :func:`each_file_read_once` (None outside one).
+_PARSED: contextvars.ContextVar[dict | None] = contextvars.ContextVar("imubio_parsed", default=None)
+#: How many times each reader parsed a file (for the tests that count the reads of a run).
+PARSE_COUNT: dict[str, int] = {}
+
+
+@contextlib.contextmanager
+def each_file_read_once():
+    """Within this, each recording file is parsed once (nested uses share the outer one)."""
+    token = _PARSED.set({}) if _PARSED.get() is None else None
+    try:
+        yield
+    finally:
+        if token is not None:
+            _PARSED.reset(token)
+
+
+def _read_only(value):
+    """``value`` with every numpy array in it (itself, a tuple's, a dataclass's) read-only."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif isinstance(value, tuple | list):
+        for v in value:
+            _read_only(v)
+    elif dataclasses.is_dataclass(value):
+        for f in dataclasses.fields(value):
+            _read_only(getattr(value, f.name))
+    elif isinstance(value, dict):
+        for v in value.values():
+            _read_only(v)
+    return value
+
+
+def parsed(reader, path, *args, **kwargs):
+    """``reader(path, *args, **kwargs)``, parsed once per file within :func:`each_file_read_once`."""
+    cache = _PARSED.get()
+    if cache is None:
+        return _count(reader, path, *args, **kwargs)
+    st = os.stat(path)
+    key = (reader.__module__, reader.__qualname__, str(Path(path).resolve()), st.st_size, st.st_mtime_ns,
+           repr(args), repr(sorted(kwargs.items())))
+    if key not in cache:
+        cache[key] = _read_only(_count(reader, path, *args, **kwargs))
+    return cache[key]
+
+
+def _count(reader, path, *args, **kwargs):
+    PARSE_COUNT[reader.__qualname__] = PARSE_COUNT.get(reader.__qualname__, 0) + 1
+    return reader(path, *args, **kwargs)
 
 
 @dataclass(frozen=True)
@@ -80,11 +140,11 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
     labels = list(imu.accel_channels) + list(imu.gyro_channels)
     sync = None
     if imu.source == "c3d":
-        trial = read_c3d(recording.c3d)
+        trial = parsed(read_c3d, recording.c3d)
         values = trial.analogs_of(labels)
         time, rate, source = trial.analog_time, float(trial.analog_rate), recording.c3d
     elif imu.source == "hdf5":
-        time, arrays = read_imu_hdf5(recording.hdf5, labels, rate_attribute=imu.rate_attribute,
+        time, arrays = parsed(read_imu_hdf5, recording.hdf5, labels, rate_attribute=imu.rate_attribute,
                                      columns=3, complete=True)
         source = recording.hdf5
         values = np.hstack([arrays[name] for name in labels])
@@ -93,7 +153,7 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
         if recording.imu is None:
             raise StudyError(f"recording {recording.name!r} names no IMU file (imu = \"...\"), but "
                              f"imu.source is {imu.source!r}")
-        rec = read_vendor(recording.imu, imu.source, device=imu.device, accel_channels=imu.accel_channels,
+        rec = parsed(read_vendor, recording.imu, imu.source, device=imu.device, accel_channels=imu.accel_channels,
                           gyro_channels=imu.gyro_channels, accel_units=imu.file_units[0],
                           gyro_units=imu.file_units[1], rate_hz=imu.rate_hz, sync_column=imu.sync_column)
         time, rate, source = rec.time, rec.fs, recording.imu
@@ -103,7 +163,7 @@ def load_imu(imu: ImuSpec, recording: Recording) -> ImuSignals:
     else:
         try:
             extra = [imu.sync_column] if imu.sync_column else []
-            time, values = read_imu_csv(recording.csv, channels=labels + extra, layout=imu.layout)
+            time, values = parsed(read_imu_csv, recording.csv, channels=labels + extra, layout=imu.layout)
             values, sync = (values[:, :6], values[:, 6]) if extra else (values, None)
         except CSVError as err:
             if "milliseconds" not in str(err):
@@ -212,15 +272,15 @@ def load_pose(study, rec: Recording) -> tuple[np.ndarray, float, np.ndarray]:
         if len(opt.quat_columns) != 1:
             raise StudyError(f"{rec.pose} is HDF5: optical.quat_columns and position_columns "
                              "name one dataset each (e.g. [\"opt_quat\"] and [\"opt_pos\"])")
-        time, q, _ = read_pose_hdf5(rec.pose, opt.quat_columns[0], opt.position_columns[0],
-                                    opt.position_unit, scalar_last=opt.scalar_last,
-                                    rate_attribute=opt.rate_attribute or study.imu.rate_attribute)
+        time, q, _ = parsed(read_pose_hdf5, rec.pose, opt.quat_columns[0], opt.position_columns[0],
+                            opt.position_unit, scalar_last=opt.scalar_last,
+                            rate_attribute=opt.rate_attribute or study.imu.rate_attribute)
     else:
         if len(opt.quat_columns) != 4:
             raise StudyError(f"{rec.pose} is a CSV pose table: optical.quat_columns names its "
                              "four quaternion columns")
-        time, q, _ = read_pose_table(rec.pose, opt.layout, opt.quat_columns, opt.position_columns,
-                                     opt.position_unit, scalar_last=opt.scalar_last)
+        time, q, _ = parsed(read_pose_table, rec.pose, opt.layout, opt.quat_columns, opt.position_columns,
+                            opt.position_unit, scalar_last=opt.scalar_last)
     return time, uniform_rate(time, rec.pose, "pose table"), q
 
 
@@ -233,15 +293,15 @@ def load_markers(recording: Recording) -> Trial:
     from imubio.marker_files import read_marker_csv, read_trc
 
     if recording.trc is not None:
-        trial = read_trc(recording.trc)
+        trial = parsed(read_trc, recording.trc)
     elif recording.markers_csv is not None:
-        trial = read_marker_csv(recording.markers_csv, recording.marker_layout or TableLayout(),
+        trial = parsed(read_marker_csv, recording.markers_csv, recording.marker_layout or TableLayout(),
                                 recording.marker_unit)
     elif recording.c3d is None:
         raise StudyError(f"recording {recording.name!r} has no marker file (c3d, trc or markers_csv), "
                          "but markers are needed")
     else:
-        trial = read_c3d(recording.c3d)
+        trial = parsed(read_c3d, recording.c3d)
     # one check for every reader and every chain: a length unit read wrongly moves markers 1000×
     marker_scale(recording.name, recording.markers_file, trial.point_labels, trial.points)
     return trial

@@ -263,3 +263,26 @@ def test_pose_that_moves_is_refused(csv_twin, tmp_path):
     table.to_csv(csv, index=False, float_format="%.9g")
     with pytest.raises(DegenerateInputError, match=r"stillest second still turns at .* °/s rms"):
         pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
+
+
+def test_the_chain_parses_each_file_once(monkeypatch):
+    # the cut-off choice, the marker kinematics, the IMU's kinematics and its clock all read a
+    # trial's C3D file; within a run it is parsed once (imubio.recordings.each_file_read_once)
+    monkeypatch.setattr(recordings, "PARSE_COUNT", {})
+    study = load_study()
+    pipeline.run(study)
+    files = {r.c3d for r in (*study.characterisation, *study.poses, *study.sit_to_stand)}
+    assert recordings.PARSE_COUNT == {"read_c3d": len(files)}
+
+
+def test_parsed_records_are_read_only_within_a_run():
+    # one step cannot change what another reads from the same file
+    from imubio.recordings import each_file_read_once, load_markers
+
+    rec = load_study().sit_to_stand[0]
+    with each_file_read_once():
+        trial = load_markers(rec)
+        assert load_markers(rec) is trial
+        with pytest.raises(ValueError, match="read-only"):
+            trial.points[0, 0, 0] = 0.0
+    assert load_markers(rec) is not trial and load_markers(rec).points.flags.writeable
