@@ -71,7 +71,7 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _main(argv: list[str] | None = None) -> int:
+def _main(argv: list[str] | None = None) -> int:  # noqa: C901 (one branch per subcommand, each a few calls)
     parser = argparse.ArgumentParser(prog="imubio", description=__doc__)
     parser.add_argument("--version", action="version", version=f"imubio {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)

@@ -181,7 +181,7 @@ def write_calibration(cal: SensorCalibration, path: str | os.PathLike, *, accel_
         "sensor_id": sensor_id,
         "date": date or datetime.date.today().isoformat(),
         "session": {**(session or {}),  # the rests and turns used, as sample ranges of the session
-                    "rests": [[r.start, r.stop, lab] for r, lab in zip(cal.rests, cal.pose_labels)],
+                    "rests": [[r.start, r.stop, lab] for r, lab in zip(cal.rests, cal.pose_labels, strict=True)],
                     "turns": [[t.start, t.stop] for t in cal.turns],
                     "turn_up_S": _matrix(cal.turn_up_S)},
         "frame": {"name": "S", "definition": frame},
@@ -390,7 +390,7 @@ def _check_channels(path, doc: dict, channels) -> None:
         return
     for (key, table), theirs, ours in zip((("accel_channels", "accelerometer"), ("gyro_channels", "gyroscope")),
                                           (doc[t].get("channels") for t in ("accelerometer", "gyroscope")),
-                                          channels):
+                                          channels, strict=True):
         if theirs is not None and [str(c) for c in theirs] != [str(c) for c in ours]:
             recs = ", ".join(str(r.get("file", r.get("name"))) for r in
                              (doc.get("session") or {}).get("recordings", []) if isinstance(r, dict))

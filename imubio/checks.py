@@ -277,7 +277,7 @@ def dead_channels(imu: ImuSpec, name: str, accel_raw: np.ndarray, gyro_raw: np.n
     """
     labels = list(imu.accel_channels) + list(imu.gyro_channels)
     values = np.hstack([accel_raw, gyro_raw])
-    dead = [lab for lab, span in zip(labels, np.ptp(values, axis=0)) if span == 0]
+    dead = [lab for lab, span in zip(labels, np.ptp(values, axis=0), strict=True) if span == 0]
     if dead:
         warnings.warn(f"trial {name!r}: IMU channel(s) {dead} do not change at all during the "
                       "trial (a dead or unplugged channel); its ω and force are wrong. Check the "
@@ -688,7 +688,7 @@ def mispaired_trials(pairs: dict, fs: float, max_delay_s: float) -> list[str]:
         off = np.isfinite(px) and px > 0 and abs(py / px - 1.0) > PEAK_RATIO_OFF
         if far or off:
             suspect[name] = far, off
-    for name, (far, off) in suspect.items():
+    for name in suspect:
         lag = ("not measured (too little motion)" if name not in own else f"no lag within ±{window * 1e3:.0f} ms"
                if not np.isfinite(own[name]) else f"{own[name] * 1e3:.1f} ms")
         px, py = peaks[name]

@@ -167,7 +167,7 @@ def pooled_metrics(comparisons: dict[str, TrialComparison], *, min_coverage: flo
                 "have gaps, over every movement); nothing to pool. Pool without min_coverage to see the still parts")
         comparisons = kept
     rows = {}
-    for per_trial in zip(*(c.pairs() for c in comparisons.values())):
+    for per_trial in zip(*(c.pairs() for c in comparisons.values()), strict=True):
         quantity, unit = per_trial[0][0], per_trial[0][3]
         a = np.concatenate([imu.ravel() for _, imu, _, _ in per_trial])
         b = np.concatenate([mark.ravel() for _, _, mark, _ in per_trial])

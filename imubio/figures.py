@@ -242,7 +242,7 @@ def five_pose_gravity(segment_cal):
     up_from_imu = segment_cal.f_S @ fit.R_B_S.T
     up_from_imu /= np.linalg.norm(up_from_imu, axis=1, keepdims=True)
     fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.2))
-    for (i, j), ax in zip(((0, 1), (2, 1)), axes):
+    for (i, j), ax in zip(((0, 1), (2, 1)), axes, strict=True):
         ax.add_patch(plt.Circle((0, 0), 1, fill=False, color="0.7", lw=0.6))
         ax.plot(segment_cal.up_B[:, i], segment_cal.up_B[:, j], "o", color=COLOURS["markers"],
                 label="markers: up in B")
@@ -278,7 +278,7 @@ def marker_omega(marker_trials: dict):
     """Segment orientation (quaternions) and ω_B from the markers (03), one row a trial."""
     n = len(marker_trials)
     fig, axes = plt.subplots(n, 2, figsize=(7.0, 1.9 * n), sharex="row", squeeze=False)
-    for row, (name, mk) in zip(axes, marker_trials.items()):
+    for row, (name, mk) in zip(axes, marker_trials.items(), strict=True):
         for k, comp in enumerate("wxyz"):
             row[0].plot(mk.time, mk.q_G_B[:, k], lw=0.9, label=comp)
         for k, axis in enumerate("xyz"):
@@ -485,11 +485,11 @@ def broad_errors(trial, estimates: dict):
     colours = ["#c0392b", "#e67e22", "#1f4e79", "#5dade2"]
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.0, 5.0))
     time = trial.time
-    for (label, q), colour in zip(estimates.items(), colours):
+    for (label, q), colour in zip(estimates.items(), colours, strict=True):
         if "6-D" in label:
             q = orientation.remove_heading_offset(q, orientation.heading_offset(q, trial.q_ref, trial.movement))
         e = orientation.error_angles(q, trial.q_ref)
-        for ax, key in zip(axes, ("total", "heading", "inclination")):
+        for ax, key in zip(axes, ("total", "heading", "inclination"), strict=True):
             err = np.degrees(np.where(trial.movement, e[key], np.nan))
             # RMS over 1 s windows, one point every 0.25 s: the error's course without the
             # movement's own oscillation, which would fill the page (and the files)
@@ -497,7 +497,7 @@ def broad_errors(trial, estimates: dict):
             starts = np.arange(0, len(err) - w + 1, step)
             rms = np.array([np.sqrt(np.mean(err[i:i + w] ** 2)) for i in starts])
             ax.plot(time[starts + w // 2], rms, color=colour, lw=1.0, label=label)
-    for ax, key in zip(axes, ("total", "heading", "inclination")):
+    for ax, key in zip(axes, ("total", "heading", "inclination"), strict=True):
         ax.set_ylabel(f"{key} error,\n1 s RMS [°]")
     axes[0].legend(ncol=2, fontsize=7, loc="upper left")
     axes[-1].set_xlabel("time from the excerpt's start [s]")
@@ -519,7 +519,7 @@ def motion_omega(comparison, stage: str, start_s: float, stop_s: float, title: s
     fig, axes = plt.subplots(4, 1, sharex=True, figsize=(7.0, 5.6))
     series = [(a[:, k], b[:, k], f"ω_{axis} [°/s]") for k, axis in enumerate("xyz")]
     series.append((np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1), "|ω| [°/s]"))
-    for ax, (ia, ob, label) in zip(axes, series):
+    for ax, (ia, ob, label) in zip(axes, series, strict=True):
         ax.plot(t[win], ob, color=COLOURS["markers"], lw=1.0, label="optical")
         ax.plot(t[win], ia, color=COLOURS["imu"], lw=0.8, ls="--", label="gyro (R_B_S, lag)")
         ax.set_ylabel(label)
@@ -546,7 +546,7 @@ def motion_rigidity(segment, comparison, shade, title: str):
     axes[1].set_ylabel("|ω| gyro − optical [°/s]")
     axes[1].set_xlabel("time, optical clock [s]")
     for ax in axes:
-        for start, stop in zip(*_runs(np.asarray(shade, bool))):
+        for start, stop in zip(*_runs(np.asarray(shade, bool)), strict=True):
             ax.axvspan(t[start], t[stop - 1], color=COLOURS["truth"], alpha=0.15, lw=0)
     fig.suptitle(title)
     return fig
@@ -657,7 +657,7 @@ def knee_angles(trial):
     ax.plot(t.time, t.angles_markers[:, 0], "--", color=COLOURS["markers"], label="markers")
     ax.set_ylabel(f"{t.joint} {t.angle_names[0]} [°]")
     ax.legend(fontsize=7, loc="upper right")
-    for k, style in zip(range(3), ("-", "--", ":")):
+    for k, style in zip(range(3), ("-", "--", ":"), strict=True):
         err = np.where(t.used, t.angles_imu[:, k] - t.angles_markers[:, k], np.nan)
         ax_err.plot(t.time, err, color="k", ls=style, lw=0.8, label=t.angle_names[k].replace("_", " "))
     _shade_saturated(ax, t.time, t.saturated)
@@ -684,7 +684,7 @@ def peak_flexion_bland_altman(table, agreement):
     imu, mark = table["peak_flexion_imu_deg"], table["peak_flexion_markers_deg"]
     fig, ax = plt.subplots(figsize=(6.0, 3.6))
     ax.plot((imu + mark) / 2, imu - mark, "o", ms=5, color=COLOURS["imu"])
-    for name, x, y in zip(table.index, (imu + mark) / 2, imu - mark):
+    for name, x, y in zip(table.index, (imu + mark) / 2, imu - mark, strict=True):
         ax.annotate(name, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
     for key, style in (("bias_deg", "-"), ("lower_deg", "--"), ("upper_deg", "--")):
         ax.axhline(agreement[key], color=COLOURS["truth"], ls=style, lw=0.9)

@@ -198,7 +198,7 @@ def _levenberg_marquardt(residual_and_jacobian, x0: NDArray) -> tuple[NDArray, i
     x = np.asarray(x0, float).copy()
     e, J = residual_and_jacobian(x)
     cost, damping, steps = float(e @ e), 1e-3, 0
-    for steps in range(1, MAX_STEPS + 1):
+    for steps in range(1, MAX_STEPS + 1):  # noqa: B007 (the count is reported after the loop)
         JtJ, Jte = J.T @ J, J.T @ e
         _check_determined(JtJ)
         step = np.linalg.solve(JtJ + damping * np.diag(np.diag(JtJ)), Jte)

@@ -526,7 +526,7 @@ def read_imu_hdf5(path: str | os.PathLike, datasets: Mapping[str, str] | Sequenc
         raise TableError(f"{path}: cannot be read as HDF5 ({err})") from None
     with fh:
         have = sorted(fh.keys())
-        for name, key in wanted.items():
+        for key in wanted.values():
             if key not in fh or not isinstance(fh[key], h5py.Dataset):
                 raise LabelError(f"dataset {key!r} not in {path}; it has {', '.join(have)}")
         if rate_attribute not in fh.attrs:
@@ -787,7 +787,7 @@ def sections_from_labels(labels: Sequence[str], where: str = "the session") -> d
     edges = np.flatnonzero(lab[1:] != lab[:-1]) + 1
     starts, stops = np.r_[0, edges], np.r_[edges, lab.size]
     out = {}
-    for a, b in zip(starts, stops):
+    for a, b in zip(starts, stops, strict=True):
         name = str(lab[a])
         if name in out:
             raise CSVError(f"{where}: section {name!r} occurs twice (samples {out[name].start}–"

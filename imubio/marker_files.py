@@ -101,7 +101,7 @@ def _cells(line: str) -> list[str]:
     return [c.strip() for c in cells]
 
 
-def read_trc(path: str | os.PathLike) -> Trial:
+def read_trc(path: str | os.PathLike) -> Trial:  # noqa: C901 (the header's optional fields checked in file order)
     """Read a TRC marker file (OpenSim's and Motion Analysis' text format) into a Trial.
 
     Parameters
@@ -156,7 +156,7 @@ def read_trc(path: str | os.PathLike) -> Trial:
     if len(keys) != len(values):
         raise TRCError(f"{path}: line 2 has {len(keys)} keys ({' '.join(keys)}) but line 3 has "
                        f"{len(values)} values; each key needs its value")
-    header = dict(zip(keys, values))
+    header = dict(zip(keys, values, strict=True))
     missing = [k for k in ("DataRate", "NumMarkers", "Units") if k not in header]
     if missing:
         raise TRCError(f"{path}: line 2 lacks {', '.join(missing)}; it has {' '.join(keys)} (a TRC "
@@ -316,7 +316,7 @@ def write_trc(path: str | os.PathLike, trial: Trial, *, R_O_G: np.ndarray | None
     times = np.char.mod("%.9g", trial.point_time)
     # Every row ends with a tab, as OpenSim writes them: its reader drops a last empty
     # cell, so without it a last marker not seen would make the row one cell short.
-    body = ["\t".join([str(f), t, *row]) + "\t" for f, t, row in zip(frames, times, cells.tolist())]
+    body = ["\t".join([str(f), t, *row]) + "\t" for f, t, row in zip(frames, times, cells.tolist(), strict=True)]
     path.write_text("\n".join(lines + body) + "\n", encoding="utf-8")
     return path
 

@@ -138,7 +138,7 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
                else f"calibration file {study.calibration_file.name} (characterisation.calibration)")
     elif au in RAW_UNITS:
         specs = sensor_specs(study.imu)
-        f_S, omega_S = ((x - s.nominal_zero) / s.nominal_sensitivity for x, s in zip((acc, gyr), specs))
+        f_S, omega_S = ((x - s.nominal_zero) / s.nominal_sensitivity for x, s in zip((acc, gyr), specs, strict=True))
         model = "datasheet model" if au == "V" else "nominal scale"
         how = (f"characterisation skipped (no characterisation set): the {model} of "
                f"{specs[0].name} and {specs[1].name} (nominal zero and sensitivity) stands in")
@@ -398,9 +398,9 @@ class MotionComparison:
             a, b = a[ok], b[ok]
             na, nb = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1)
             rmse, r = metrics.rmse(a, b), metrics.pearson_r(a, b)
-            rows[stage] = {**{f"rmse_{k} [°/s]": float(v) for k, v in zip("xyz", rmse)},
+            rows[stage] = {**{f"rmse_{k} [°/s]": float(v) for k, v in zip("xyz", rmse, strict=True)},
                            "rmse_|ω| [°/s]": float(metrics.rmse(na, nb, axis=None)),
-                           **{f"r_{k}": float(v) for k, v in zip("xyz", r)},
+                           **{f"r_{k}": float(v) for k, v in zip("xyz", r, strict=True)},
                            "r_|ω|": float(metrics.pearson_r(na, nb, axis=None)), "n": int(ok.sum())}
         return pd.DataFrame(rows).T.rename_axis("stage").astype({"n": int})
 

@@ -86,7 +86,7 @@ def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, acc
     """
     where = f"trial {name!r} ({imu_file})"
     dead = [f"{kind} {axis}" for kind, x in (("accelerometer", f_S), ("gyro", omega_S))
-            for axis, span in zip("xyz", np.ptp(np.asarray(x, float), axis=0)) if span == 0]
+            for axis, span in zip("xyz", np.ptp(np.asarray(x, float), axis=0), strict=True) if span == 0]
     if dead:
         warnings.warn(f"{where}: IMU channel(s) {', '.join(dead)} do not change at all during the "
                       "trial (a dead or unplugged channel); its ω and force are wrong. Check the "

@@ -151,7 +151,7 @@ def _header_and_rows(path: Path) -> tuple[dict, list[str], int]:
     if not path.is_file():
         raise TableError(f"{path}: no such file")
     lines = path.read_text(encoding="utf-8-sig").splitlines()
-    for k, line in enumerate(lines):
+    for k, line in enumerate(lines):  # noqa: B007 (k: the header's end, used after the loop)
         if line.strip().lower() == "endheader":
             break
     else:
@@ -394,6 +394,6 @@ def _write_storage(path: Path, lines: list[str], header, columns, t: np.ndarray,
             raise TableError(f"{path}: header line {key!r}={value!r} cannot be written as key=value")
         lines.append(f"{key}={value}")
     lines += ["endheader", "\t".join(["time", *columns])]
-    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells)]
+    lines += ["\t".join([f"{ti:.6f}", *row]) for ti, *row in zip(t.tolist(), *cells, strict=True)]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path

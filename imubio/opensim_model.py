@@ -52,7 +52,7 @@ def joint_coordinates(joint: str, body: str, R_P_C: np.ndarray) -> dict[str, flo
     signs = np.multiply(_AXIS_SIGNS[joint], (1.0, m, m))
     suffix = body[-1]
     return {f"{joint}_{angle}_{suffix}": float(s * a)
-            for angle, s, a in zip(ANGLE_NAMES[joint], signs, (alpha, beta, gamma))}
+            for angle, s, a in zip(ANGLE_NAMES[joint], signs, (alpha, beta, gamma), strict=True)}
 
 
 def _bodies_needed(bodies: set[str]) -> list[str]:
@@ -71,12 +71,12 @@ def _custom_joint(osim, name: str, joint: str, parent, child, body: str):
     sz, sx, sy = np.multiply(_AXIS_SIGNS[joint], (1.0, m, m))
     transform = osim.SpatialTransform()
     names = [f"{joint}_{angle}_{body[-1]}" for angle in ANGLE_NAMES[joint]]
-    for k, (axis, coordinate) in enumerate(zip(((0, 0, sz), (sx, 0, 0), (0, sy, 0)), names)):
+    for k, (axis, coordinate) in enumerate(zip(((0, 0, sz), (sx, 0, 0), (0, sy, 0)), names, strict=True)):
         ta = transform.updTransformAxis(k)
         ta.append_coordinates(coordinate)
         ta.set_axis(osim.Vec3(*axis))
         ta.set_function(osim.LinearFunction())     # set_*: a copy (setFunction would take ownership)
-    for k, axis in zip(range(3, 6), ((1, 0, 0), (0, 1, 0), (0, 0, 1))):
+    for k, axis in zip(range(3, 6), ((1, 0, 0), (0, 1, 0), (0, 0, 1)), strict=True):
         ta = transform.updTransformAxis(k)
         ta.set_axis(osim.Vec3(*axis))
         ta.set_function(osim.Constant(0.0))

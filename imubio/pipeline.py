@@ -173,7 +173,7 @@ def pose_measurements(study: Study, sensor_cal: characterisation.SensorCalibrati
         anat = trial.markers(list(seg.anatomical))[still]
         seen = np.isfinite(anat).all(axis=2).any(axis=0)
         if not seen.all():
-            missing = [lab for lab, ok in zip(seg.anatomical, seen) if not ok]
+            missing = [lab for lab, ok in zip(seg.anatomical, seen, strict=True) if not ok]
             raise DegenerateInputError(f"pose {rec.name!r}: anatomical marker(s) {missing} are "
                                        "missing throughout the still stretch")
         mean_anat = np.nanmean(anat, axis=0)
@@ -242,7 +242,7 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
     names = [study.poses[i].name for i in use]
     worst = np.degrees(fit.residuals)
     if worst.max() > POSE_RESIDUAL_WARN_DEG:
-        bad = [f"{n} ({r:.1f}°)" for n, r in zip(names, worst) if r > POSE_RESIDUAL_WARN_DEG]
+        bad = [f"{n} ({r:.1f}°)" for n, r in zip(names, worst, strict=True) if r > POSE_RESIDUAL_WARN_DEG]
         warnings.warn(
             f"eq. 1–5 leave residuals far above noise in pose(s) {', '.join(bad)}: the lab's up "
             f"axis (poses.lab_up = {[round(float(v), 3) for v in study.lab_up]}), the anatomical marker labels "
@@ -373,7 +373,7 @@ def choose_marker_cutoff(study: Study, cutoffs: np.ndarray | None = None
         top = min(20.0, 0.4 * min(trial.point_rate for trial, _ in loaded))
         cutoffs = np.arange(1.0, top + 1e-9, 0.5)
     cutoffs = np.asarray(cutoffs, float)
-    for rec, (trial, pts) in zip(study.sit_to_stand, loaded):
+    for rec, (trial, pts) in zip(study.sit_to_stand, loaded, strict=True):
         flat = pts.reshape(len(pts), -1)
         flat = flat[:, np.isfinite(flat).all(axis=0)]  # columns with an unfilled gap sit out
         if flat.shape[1] == 0:
@@ -504,7 +504,7 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: characterisat
     saturated = sensor.saturated_samples(imu.accel_raw, imu.gyro_raw, accel_spec, gyro_spec, imu.fs)
     guard = int(round(saturation_guard_s(cutoff_hz) * imu.fs))
     excluded = np.zeros_like(saturated)
-    for start, stop in zip(*signals.true_runs(saturated)):
+    for start, stop in zip(*signals.true_runs(saturated), strict=True):
         excluded[max(start - guard, 0):stop + guard] = True
     accel_raw, gyro_raw = _bridge(imu.accel_raw, saturated), _bridge(imu.gyro_raw, saturated)
     f_S, omega_S = sensor_cal.apply(accel_raw, gyro_raw)
@@ -612,7 +612,7 @@ def lever_arm(study: Study, marker_trials: dict[str, MarkerKinematics],
         keep = ~ik.excluded
         f_P = signals.resample(mk.time, mk.f_com_B, ik.time - delay_accel_s)[keep]
         blocks.append((f_P, ik.f_sensor_B[keep], ik.omega_B[keep], ik.omega_dot_B[keep]))
-    stacked = [np.concatenate(parts) for parts in zip(*blocks)]
+    stacked = [np.concatenate(parts) for parts in zip(*blocks, strict=True)]
     return kinematics.lever_arm_fit(*stacked), "fitted by eq. 6 (none measured in the study)"
 
 

@@ -104,7 +104,7 @@ def keep_stored_images(new_path: Path, stored_path: Path) -> bool:
             [len(c.get("outputs", [])) for c in stored["cells"]]:
         return False
     changed = False
-    for out_new, out_old in zip(a, b):
+    for out_new, out_old in zip(a, b, strict=True):
         data_new, data_old = out_new.get("data", {}), out_old.get("data", {})
         png_new, png_old = data_new.get("image/png"), data_old.get("image/png")
         if png_new is None or png_old is None or png_new == png_old:

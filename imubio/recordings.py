@@ -322,17 +322,17 @@ def sensor_specs(imu: ImuSpec) -> tuple[sensor.AnalogSensorSpec, sensor.AnalogSe
     in_si = (imu.accel_units not in RAW_UNITS, imu.gyro_units not in RAW_UNITS)  # load_imu converted them
     specs = tuple(replace(s, nominal_zero=0.0, nominal_sensitivity=1.0,
                           rails=tuple((r - s.nominal_zero) / s.nominal_sensitivity for r in s.rails))
-                  if si else s for s, si in zip(specs, in_si))
+                  if si else s for s, si in zip(specs, in_si, strict=True))
     # Counts: the nominal scale (counts per SI unit) stands in for the datasheet, only to
     # recognise poses and turns; the rails are the converter's range when its bit depth is given.
     specs = tuple(replace(s, nominal_zero=0.0, nominal_sensitivity=per_si, rails=(-np.inf, np.inf),
                           name=f"{s.quantity or 'channel'} in counts ({per_si:.6g} per {s.unit})")
                   if units == "counts" else s
                   for s, units, per_si in zip(specs, (imu.accel_units, imu.gyro_units),
-                                              (imu.accel_counts_per_si, imu.gyro_counts_per_si)))
+                                              (imu.accel_counts_per_si, imu.gyro_counts_per_si), strict=True))
     # A unit in SI that names no model has no datasheet rails: none are assumed.
     specs = tuple(replace(s, rails=(-np.inf, np.inf)) if si and not named else s
-                  for s, si, named in zip(specs, in_si, imu.models_named))
+                  for s, si, named in zip(specs, in_si, imu.models_named, strict=True))
     # A lab's own unit may clip elsewhere than the datasheet says: the study can say where.
     return tuple(s if rails is None else replace(s, rails=rails)
-                 for s, rails in zip(specs, (imu.accel_rails, imu.gyro_rails)))
+                 for s, rails in zip(specs, (imu.accel_rails, imu.gyro_rails), strict=True))

@@ -151,7 +151,8 @@ def compare(a, b, digits: int | None = DIGITS, path: str = "", key: str = "") ->
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             return [Difference(path, f"{len(a)} items", f"{len(b)} items", None)]
-        return [d for i, (x, y) in enumerate(zip(a, b)) for d in compare(x, y, digits, f"{path}[{i}]", key)]
+        return [d for i, (x, y) in enumerate(zip(a, b, strict=True))
+                for d in compare(x, y, digits, f"{path}[{i}]", key)]
     number = (int, float)
     if isinstance(a, number) and isinstance(b, number) and not isinstance(a, bool) and not isinstance(b, bool):
         if a == b:

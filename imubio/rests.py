@@ -128,13 +128,14 @@ def find_rests(
     static = np.all(sd <= threshold_factor * floor, axis=1)
     trim = int(round(trim_s * fs))
     min_len = int(np.ceil(min_duration_s * fs))
-    cands = [(a + trim, b - trim) for a, b in zip(*true_runs(static)) if (b - trim) - (a + trim) >= min_len]
+    cands = [(a + trim, b - trim) for a, b in zip(*true_runs(static), strict=True)
+             if (b - trim) - (a + trim) >= min_len]
     if not cands:
         return []
     med = np.array([np.median(gyr[a:b], axis=0) for a, b in cands])
     consensus = np.median(med, axis=0)
     ok = np.all(np.abs(med - consensus) <= gyro_consensus_factor * floor[3:], axis=1)
-    return [slice(int(a), int(b)) for (a, b), k in zip(cands, ok) if k]
+    return [slice(int(a), int(b)) for (a, b), k in zip(cands, ok, strict=True) if k]
 
 
 def stillest_window(acc_V: np.ndarray, gyro_V: np.ndarray, fs: float, window_s: float = 1.0) -> slice:

@@ -83,7 +83,7 @@ def characterisation_results(study, folder: str | Path | None = None) -> dict:
         "imu_units": study.imu.units,
         "sensor": calibration_figures(cal, study.imu.units),
         "summary": {k: v.to_numpy() for k, v in cal.summary(study.imu.accel_units, study.imu.gyro_units).items()},
-        "rests": [[r.start, r.stop, lab] for r, lab in zip(cal.rests, cal.pose_labels)],
+        "rests": [[r.start, r.stop, lab] for r, lab in zip(cal.rests, cal.pose_labels, strict=True)],
         "turns": [[t.start, t.stop] for t in cal.turns],
         "trials": {},
         "warnings": [relative_text(str(w.message), Path(study.path).parent) for w in caught],
@@ -263,7 +263,7 @@ def trials_table(result_or_doc) -> pd.DataFrame:
                 if value and isinstance(value[0], list):  # a matrix (R_B_S): results.json only
                     continue
                 stem, unit = key.split("_xyz_") if "_xyz_" in key else (key, "")
-                row.update({f"{stem}_{a}_{unit}".rstrip("_"): v for a, v in zip("xyz", value)})
+                row.update({f"{stem}_{a}_{unit}".rstrip("_"): v for a, v in zip("xyz", value, strict=True)})
             else:
                 row[key] = value
         for key in STUDY_COLUMNS:

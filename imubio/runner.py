@@ -249,7 +249,7 @@ def _start_threads(fn, items: list, jobs: int) -> list[Future]:
     """
     futures = [Future() for _ in items]
     todo = queue.SimpleQueue()
-    for pair in zip(items, futures):
+    for pair in zip(items, futures, strict=True):
         todo.put(pair)
 
     def worker():

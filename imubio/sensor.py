@@ -242,7 +242,7 @@ def flat_top_mask(values: np.ndarray, min_run: int = 5, centre: float = 0.0,
             if not np.isfinite(col).any():
                 continue
             at_edge = ((col == np.nanmax(col)) | (col == np.nanmin(col))) & (np.abs(col - centre) >= floor)
-            for start, stop in zip(*true_runs(at_edge)):
+            for start, stop in zip(*true_runs(at_edge), strict=True):
                 if stop - start >= min_run:
                     out[start:stop, k] = True
     return out

@@ -231,7 +231,7 @@ def lowpass_runs(x: ArrayLike, fs: float, cutoff: float, order: int = 2) -> NDAr
     for j in range(flat.shape[1]):
         groups.setdefault(np.packbits(finite[:, j]).tobytes(), []).append(j)
     for cols in groups.values():  # loops over channel groups and gaps, never over samples
-        for start, stop in zip(*true_runs(finite[:, cols[0]])):
+        for start, stop in zip(*true_runs(finite[:, cols[0]]), strict=True):
             if stop - start > padlen:
                 out[start:stop, cols] = _filtfilt(sos, zi, flat[start:stop, cols])
     return out.reshape(x.shape)

@@ -959,7 +959,7 @@ class _Reader:
                              f"(looked for {path})")
         return path
 
-    def recordings(self, table: dict, key: str, imu_source: str, optical_source: str | None,
+    def recordings(self, table: dict, key: str, imu_source: str, optical_source: str | None,  # noqa: C901 (each file kind of an entry)
                    optical: OpticalSpec | None = None) -> tuple[Recording, ...]:
         """The recordings of one set; ``optical_source`` None: the set needs no optical data.
 
@@ -1012,7 +1012,7 @@ class _Reader:
                 seen[path] = i
         stems = [p.stem for p in firsts]
         out = []
-        for (entry, paths), first, stem in zip(entries, firsts, stems):
+        for (entry, paths), first, stem in zip(entries, firsts, stems, strict=True):
             name = entry.get("name")
             if not name:
                 name = stem

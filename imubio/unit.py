@@ -172,7 +172,7 @@ def calibration_figures(sensor_cal: characterisation.SensorCalibration, units: s
     else:  # the IMU already in SI units: offsets in m/s² and rad/s, sensitivities dimensionless
         names = ("accel_zero_mps2", "accel_K_1", "gyro_zero_radps", "gyro_K_1", "gyro_G_s")
     acc, gyr = sensor_cal.accel, sensor_cal.gyro
-    return dict(zip(names, (acc.zero_V, acc.K, gyr.bias_V, gyr.K, gyr.G)))
+    return dict(zip(names, (acc.zero_V, acc.K, gyr.bias_V, gyr.K, gyr.G), strict=True))
 
 
 # ------------------------------------------------------------------------------- a session

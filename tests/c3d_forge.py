@@ -93,7 +93,7 @@ class ParamWriter:
         return section.ljust(512 * n_blocks, b"\x00")
 
 
-def forge_c3d(
+def forge_c3d(  # noqa: C901 (one branch per defect a test forges)
     trial: Trial,
     *,
     units: str = "mm",
@@ -241,7 +241,7 @@ def replace_param(w: ParamWriter, group: str, name: str, param: Param) -> None:
 
 def drop_param(w: ParamWriter, group: str, name: str | None = None) -> None:
     """Remove parameter ``group:name``, or the whole group when ``name`` is None."""
-    for k, (gname, desc, items) in enumerate(w.groups):
+    for k, (gname, _desc, items) in enumerate(w.groups):
         if gname == group:
             if name is None:
                 del w.groups[k]

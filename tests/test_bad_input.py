@@ -204,8 +204,8 @@ def test_static_set_in_one_file_per_pose_runs_end_to_end(twin, tmp_path):
     imu = recordings.load_imu(study.imu, study.characterisation[0])
     cuts = [0] + [(r.start + r.stop) // 2 for r in find_rests(imu.accel_raw, imu.gyro_raw, imu.fs)[1:-1]]
     names = []
-    for k, (a, b) in enumerate(zip(cuts, cuts[1:] + [len(whole)])):
-        part = whole.iloc[a:b].assign(time_s=lambda t: t.time_s - t.time_s.iloc[0] + 100.0 * k)
+    for k, (a, b) in enumerate(zip(cuts, cuts[1:] + [len(whole)], strict=True)):
+        part = whole.iloc[a:b].assign(time_s=lambda t, k=k: t.time_s - t.time_s.iloc[0] + 100.0 * k)
         part.to_csv(root / f"char_{k}.csv", index=False, float_format="%.9g")
         names.append(f'{{ csv = "char_{k}.csv" }}')
     text = (root / "study.toml").read_text()
@@ -265,7 +265,7 @@ def test_si_read_as_volts_says_set_units_si(twin, tmp_path):
     root = _copy(twin, tmp_path)
     study = load_study(root / "study.toml")
     for labels, spec in ((study.imu.accel_channels, sensor.ADXL203), (study.imu.gyro_channels, sensor.ADXRS150)):
-        _edit_csvs(root, "*_imu.csv", lambda t: t.assign(
+        _edit_csvs(root, "*_imu.csv", lambda t, labels=labels, spec=spec: t.assign(
             **{lab: (t[lab] - spec.nominal_zero) / spec.nominal_sensitivity for lab in labels}))
     with pytest.raises(StudyError, match=r"look like m/s²: set imu.accel_units = 'm/s\^2' \(imu.units = 'SI'"):
         pipeline.characterise_sensor(load_study(root / "study.toml"))
@@ -319,7 +319,7 @@ def test_delay_beyond_the_window_names_max_delay_s(twin, tmp_path):
 def test_microsecond_clock_is_one_rate(left_twin, tmp_path):
     # 256 Hz logged with whole-µs time stamps (3906 or 3907 µs steps) from different starts.
     root = _copy(left_twin, tmp_path)
-    for k, path in enumerate(sorted(root.glob("*_imu.csv"))):
+    for path in sorted(root.glob("*_imu.csv")):
         table = pd.read_csv(path)
         table["time_s"] = np.round(table["time_s"], 6)
         table.to_csv(path, index=False, float_format="%.10g")
@@ -746,7 +746,7 @@ def test_gyro_units_wrong_are_named_from_the_turns(twin, tmp_path, logged, given
     per = np.degrees(1.0) if logged == "deg/s" else 1.0
     for labels, spec, f in ((study.imu.accel_channels, sensor.ADXL203, 1.0),
                             (study.imu.gyro_channels, sensor.ADXRS150, per)):
-        _edit_csvs(root, "characterisation_imu.csv", lambda t: t.assign(
+        _edit_csvs(root, "characterisation_imu.csv", lambda t, labels=labels, spec=spec, f=f: t.assign(
             **{lab: f * (t[lab] - spec.nominal_zero) / spec.nominal_sensitivity for lab in labels}))
     text = (root / "study.toml").read_text()
     (root / "wrong.toml").write_text(text.replace('units = "V"', given))

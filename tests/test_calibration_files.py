@@ -90,7 +90,7 @@ def _pose_mean_bound(acc, ours, sections, name, sigma):
     """
     j, sg = SECTION_POSES[name]
     label = ("+" if sg > 0 else "-") + "xyz"[j]
-    rests = [r for r, lab in zip(ours.rests, ours.pose_labels) if lab == label]
+    rests = [r for r, lab in zip(ours.rests, ours.pose_labels, strict=True) if lab == label]
     means = np.array([_mean(acc, r) for r in rests])
     n_ours = sum(r.stop - r.start for r in rests)
     n_theirs = sections[name].stop - sections[name].start
@@ -151,7 +151,7 @@ def test_gyro_scales_agree_with_imucal(session):
     bias_term = np.zeros(3)
     dbias = np.abs(ours.gyro.bias_V - np.radians(theirs.b_g))
     sigma = _slow_sigma(gyr, ours.rests)
-    for k, (turn, name) in enumerate(zip(ours.turns, SECTION_TURNS)):
+    for k, (turn, name) in enumerate(zip(ours.turns, SECTION_TURNS, strict=True)):
         sec = sections[name]
         outside = np.ones(turn.stop - turn.start, bool)
         outside[max(sec.start, turn.start) - turn.start:min(sec.stop, turn.stop) - turn.start] = False
@@ -190,7 +190,8 @@ def test_annotated_session_is_read_as_imucal_lays_it_out(annotated):
     data, theirs, ours, written = annotated
     # every section found where imucal's part column puts it, each its rows in file order
     labels = data.index.get_level_values(0).to_numpy()
-    assert sections_from_labels(labels) == dict(zip(SECTION_POSES, ours.rests)) | dict(zip(SECTION_TURNS, ours.turns))
+    assert sections_from_labels(labels) == (dict(zip(SECTION_POSES, ours.rests, strict=True))
+                                            | dict(zip(SECTION_TURNS, ours.turns, strict=True)))
 
 
 def test_annotated_session_calibration_file_equals_imucals(annotated):
@@ -368,7 +369,7 @@ def test_second_study_reuses_the_calibration_file(tmp_path):
     cal_a, cal_b = pipeline.characterise_sensor(original), pipeline.characterise_sensor(reuse)
     rec = original.sit_to_stand[0]
     imu = load_imu(original.imu, rec)
-    for x, y in zip(cal_a.apply(imu.accel_raw, imu.gyro_raw), cal_b.apply(imu.accel_raw, imu.gyro_raw)):
+    for x, y in zip(cal_a.apply(imu.accel_raw, imu.gyro_raw), cal_b.apply(imu.accel_raw, imu.gyro_raw), strict=True):
         np.testing.assert_allclose(y, x, rtol=0, atol=1e-12)
     seg_a = pipeline.calibrate_segment(original, cal_a)
     seg_b = pipeline.calibrate_segment(reuse, cal_b)
@@ -420,7 +421,8 @@ def test_counts_use_the_nominal_scale_only_to_recognise(session, tmp_path):
     cal = pipeline.characterise_sensor(raw)
     imu_c = load_imu(raw.imu, raw.characterisation[0])
     imu_s = load_imu(study.imu, study.characterisation[0])
-    for x, y in zip(ours.apply(imu_s.accel_raw, imu_s.gyro_raw), cal.apply(imu_c.accel_raw, imu_c.gyro_raw)):
+    pairs = zip(ours.apply(imu_s.accel_raw, imu_s.gyro_raw), cal.apply(imu_c.accel_raw, imu_c.gyro_raw), strict=True)
+    for x, y in pairs:
         np.testing.assert_allclose(y, x, rtol=0, atol=1e-9)
     np.testing.assert_allclose(cal.accel.sensitivity * G, 2048 * ours.accel.sensitivity, rtol=1e-12)
     # a counts file written and read keeps counts

@@ -19,7 +19,7 @@ from tests._static_set import DEG, G_LOCAL, G_STD, _accel_frame, _min_jerk, _sim
 def _six_pose_means(K_H, zero, g=G_LOCAL, tilts=None):
     f = g * np.vstack([np.eye(3), -np.eye(3)])
     if tilts is not None:  # small rotations of the gravity direction, one per pose
-        f = np.array([Rotation.from_rotvec(t).apply(fi) for t, fi in zip(tilts, f)])
+        f = np.array([Rotation.from_rotvec(t).apply(fi) for t, fi in zip(tilts, f, strict=True)])
     return zero + f @ K_H.T
 
 
@@ -62,7 +62,7 @@ def test_accel_six_position_tilt_robust_offset():
     phis = rng.uniform(0, 2 * np.pi, 6)
     tilts = eps * np.column_stack([np.cos(phis), np.sin(phis), np.zeros(6)])
     tilts = np.array([Rotation.align_vectors([[0, 0, 1]], [f])[0].inv().apply(t)
-                      for t, f in zip(tilts, np.vstack([np.eye(3), -np.eye(3)]))])
+                      for t, f in zip(tilts, np.vstack([np.eye(3), -np.eye(3)]), strict=True)])
     v = _six_pose_means(K_H, zero, tilts=tilts)
     sens = np.linalg.norm(K_H, axis=1)
     err = {m: np.abs(accel_six_position(v, method=m).zero_V - zero) / sens / G_LOCAL
@@ -117,7 +117,7 @@ def test_gyro_from_turns_misaligned_both_senses():
     ups = _unit_rows(np.eye(3) + 0.01 * rng.normal(size=(3, 3)))
     senses = np.array([1.0, -1.0, 1.0])
     parts = [b + np.outer(s * 2 * np.pi * sd, K @ u) + G_LOCAL * u @ G.T
-             for u, s in zip(ups, senses)]
+             for u, s in zip(ups, senses, strict=True)]
     v = np.vstack(parts)
     turns = [slice(i * n, (i + 1) * n) for i in range(3)]
     cal = gyro_from_turns(v, fs, turns, ups, GyroBias(b, G, np.zeros((0, 3))))

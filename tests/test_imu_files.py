@@ -168,7 +168,7 @@ def test_read_imu_csv_real_gaitmap_two_header_rows(real_imu_dir):
 def _pose_file(tmp_path, q_wxyz, p_m, scale=1.001, scalar_last=False, unit_per_m=1000.0):
     qs = q_wxyz[:, [1, 2, 3, 0]] if scalar_last else q_wxyz
     lines = ["frame,time,qa,qb,qc,qd,px,py,pz"]
-    for k, (q, p) in enumerate(zip(qs * scale, p_m * unit_per_m)):
+    for k, (q, p) in enumerate(zip(qs * scale, p_m * unit_per_m, strict=True)):
         cells = ["" if not np.isfinite(x) else repr(float(x)) for x in [*q, *p]]
         lines.append(",".join([str(k), repr(k / 120.0), *cells]))
     return write(tmp_path, "\n".join(lines) + "\n", "pose.csv")

@@ -204,7 +204,7 @@ def test_up_in_segment_tilted_lab_vertical():
 
 
 # ------------------------------------------------------------------------- strapdown
-def _rise(n_rest=300, n_move=1000, fs=500.0, d=(0.1, 0.0, 0.3), pitch=np.radians(80.0)):
+def _rise(n_rest=300, n_move=1000, fs=500.0, d=(0.1, 0.0, 0.3), pitch_deg=80.0):
     """A sensor that rises by d (minimum jerk) while it pitches about y: (f_S, q_E_S, fs, rests)."""
     n = 2 * n_rest + n_move
     t = np.arange(n) / fs
@@ -212,6 +212,7 @@ def _rise(n_rest=300, n_move=1000, fs=500.0, d=(0.1, 0.0, 0.3), pitch=np.radians
     tau = np.clip((t - n_rest / fs) / T, 0.0, 1.0)
     s_dd = (60 * tau - 180 * tau ** 2 + 120 * tau ** 3) / T ** 2
     a_E = np.outer(s_dd, d)
+    pitch = np.radians(pitch_deg)
     rot = Rotation.from_rotvec(np.outer(pitch * (10 * tau ** 3 - 15 * tau ** 4 + 6 * tau ** 5), [0, 1.0, 0]))
     f_S = rot.inv().apply(a_E + G * UP)
     return f_S, rot.as_quat(scalar_first=True), fs, slice(0, n_rest), slice(n_rest + n_move, n)

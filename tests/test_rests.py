@@ -18,7 +18,7 @@ def test_find_rests_recovers_static_stretches():
     # truth: rests at [0, 5), [7, 12), [14, 19) s (2 s moves between)
     true = [(0.0, 5.0), (7.0, 12.0), (14.0, 19.0)]
     assert len(rests) == 3
-    for s, (t0, t1) in zip(rests, true):
+    for s, (t0, t1) in zip(rests, true, strict=True):
         assert t0 * fs <= s.start and s.stop <= t1 * fs  # inside the true rest
         assert (s.stop - s.start) / fs > (t1 - t0) - 1.2  # and most of it
 

@@ -157,7 +157,7 @@ def test_session_results_are_each_sensors_one_sensor_results(knee_run):
         assert results.load(out / sensor / "results.json") == mine  # each sensor's folder: a one-sensor run
     table = pd.read_csv(out / "trials.csv")
     assert list(table.columns[:3]) == ["study", "sensor", "alignment"]
-    assert list(zip(table["sensor"], table["trial"])) == [
+    assert list(zip(table["sensor"], table["trial"], strict=True)) == [
         (s, t) for s in ("thigh", "shank") for t in ("sts_natural_1", "sts_natural_2", "sts_natural_3", "sts_fast_1")]
 
 

@@ -259,7 +259,7 @@ def test_characterisation_accel_noise_density(characterisation):
 def test_characterisation_gyro_noise_density(characterisation):
     fs, acc, gyr, rests = characterisation
     sens = np.full(3, np.nan)
-    for a, b in zip(rests[:-1], rests[1:]):
+    for a, b in zip(rests[:-1], rests[1:], strict=True):
         # a hand turn returns to the same orientation: same accelerometer reading either side
         if np.abs(acc[a].mean(0) - acc[b].mean(0)).max() > 0.03:
             continue

@@ -106,9 +106,9 @@ def delsys(path, t, accel, gyro, fs, *, semicolon=False, numbered=False):
     def name(kind, axis, k):
         return f"Thigh (3): {kind}.{axis} {k + 1} " if numbered else f"Thigh (1): {kind} {axis} "
 
-    for axis, k in zip("XYZ", range(3)):
+    for axis, k in zip("XYZ", range(3), strict=True):
         cols += [("X[s]", t0), (name("ACC", axis, k) + "(G)", accel[:, k] / G)]
-    for axis, k in zip("XYZ", range(3)):
+    for axis, k in zip("XYZ", range(3), strict=True):
         cols += [("X[s]", t0), (name("GYRO", axis, k + 3) + "(deg/s)", gyro[:, k] / DEG)]
     head = ["Application: Trigno Discover (1.6.2)", "Date/Time: 01/12/2026 10:15:02",
             f"Collection Length (seconds): {t0[-1]:.3f}", ""]

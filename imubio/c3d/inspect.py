@@ -88,7 +88,7 @@ def inspect_report(path: str | os.PathLike) -> str:
     width = max([len(s) for s in trial.point_labels] + [20])
     lines += ["", f"Markers ({len(trial.point_labels)}):",
               f"  {'label':<{width}}  {'gaps':>8}  {'longest gap':>12}"]
-    for lab, p, lg in zip(trial.point_labels, pct, longest):
+    for lab, p, lg in zip(trial.point_labels, pct, longest, strict=True):
         lines.append(f"  {lab:<{width}}  {p:6.1f} %  {lg:10.3f} s")
     width = max([len(s) for s in trial.analog_labels] + [20])
     lines += ["", f"Analog channels ({len(trial.analog_labels)}):",

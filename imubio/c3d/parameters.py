@@ -119,7 +119,7 @@ class Params:
         return out
 
 
-def parse_parameters(section: bytes, codec: Codec, notes: list[str],
+def parse_parameters(section: bytes, codec: Codec, notes: list[str],  # noqa: C901 (each defect of a record named)
                      declared_bytes: int | None = None) -> Params:
     """Walk the parameter records of ``section`` (which starts with its 4-byte header).
 

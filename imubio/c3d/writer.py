@@ -77,7 +77,7 @@ def _set_strings(group, name: str, desc: str, values: Sequence[str]) -> None:
     width = max([len(b) for b in enc] + [1])
     if width > 255:
         raise C3DError(f"a label or unit is {width} bytes long; C3D allows at most 255")
-    text = "".join(v + " " * (width - len(b)) for v, b in zip(values, enc))
+    text = "".join(v + " " * (width - len(b)) for v, b in zip(values, enc, strict=True))
     group.set_str(name, desc, text, width, len(values))
 
 

@@ -223,7 +223,7 @@ def accel_six_position(
                 what = "an 'up' pose" if not up.any() else "a pose with it horizontal"
                 raise DegenerateInputError(
                     f"method 'paper' needs, for axis {_AXES[j]}, {what}; the rests are "
-                    f"{[_pose_name(a, s) for a, s in zip(axis, sign)]}"
+                    f"{[_pose_name(a, s) for a, s in zip(axis, sign, strict=True)]}"
                 )
             zero[j] = v[hor, j].mean()
             sens[j] = (v[up, j].mean() - zero[j]) / g
@@ -233,7 +233,7 @@ def accel_six_position(
     if missing:
         raise DegenerateInputError(
             f"method {method!r}: " + ", ".join(missing) + "; the static set needs each sensor axis "
-            f"up and down (the rests given are {[_pose_name(a, s) for a, s in zip(axis, sign)]})"
+            f"up and down (the rests given are {[_pose_name(a, s) for a, s in zip(axis, sign, strict=True)]})"
         )
     X = np.hstack([np.ones((n, 1)), f])
     beta, *_ = np.linalg.lstsq(X, v, rcond=None)

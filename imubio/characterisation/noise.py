@@ -128,7 +128,7 @@ def _alpha_from_model(tau: np.ndarray, coef: np.ndarray) -> np.ndarray:
 
 def _edf(alpha: np.ndarray, m: np.ndarray, n: int) -> np.ndarray:
     return np.array([allantools.edf_greenhall(alpha=int(al), d=2, m=int(mm), N=n, overlapping=True,
-                                              modified=False) for al, mm in zip(alpha, m)])
+                                              modified=False) for al, mm in zip(alpha, m, strict=True)])
 
 
 def allan_deviation(rate, fs: float, *, per_decade: int = 8, max_fraction: float = 0.2,
@@ -193,7 +193,7 @@ def allan_deviation(rate, fs: float, *, per_decade: int = 8, max_fraction: float
         coef, _ = _fit(tau, dev, edf, bandwidth_hz)
         alpha = _alpha_from_model(tau, coef)
     edf = _edf(alpha, m, x.size)
-    lo, hi = np.array([allantools.confidence_interval(d, e, ci) for d, e in zip(dev, edf)]).T
+    lo, hi = np.array([allantools.confidence_interval(d, e, ci) for d, e in zip(dev, edf, strict=True)]).T
     return AllanDeviation(tau=tau, adev=dev, low=lo, high=hi, edf=edf, alpha=alpha, fs=float(fs),
                           n=int(x.size), ci=float(ci))
 

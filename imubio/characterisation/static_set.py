@@ -190,7 +190,7 @@ def characterise(
     acc_mean = np.array([acc[s].mean(axis=0) for s in rests])
     gyr_mean = np.array([gyr[s].mean(axis=0) for s in rests])
     axis, sign, clean, _ = _classify_poses(acc_mean, accel_spec, g)
-    labels = [_pose_name(a, s) if c else "other" for a, s, c in zip(axis, sign, clean)]
+    labels = [_pose_name(a, s) if c else "other" for a, s, c in zip(axis, sign, clean, strict=True)]
     missing = _coverage_message(axis[clean], sign[clean])
     if accel_method == "paper":
         missing = [m for m in missing if "'down'" not in m]
@@ -334,7 +334,7 @@ def characterise_sections(
     acc_mean = np.array([acc[s].mean(axis=0) for s in rests])
     gyr_mean = np.array([gyr[s].mean(axis=0) for s in rests])
     axis, sign, clean, u = _classify_poses(acc_mean, accel_spec, g)
-    for (name, (j, sg)), a, s, c, ui in zip(SECTION_POSES.items(), axis, sign, clean, u):
+    for (name, (j, sg)), a, s, c, ui in zip(SECTION_POSES.items(), axis, sign, clean, u, strict=True):
         if not c or a != j or s != sg:
             raise DegenerateInputError(
                 f"section {name!r} reads {np.round(ui, 2).tolist()} g (nominal {accel_spec.name}), "
@@ -346,7 +346,7 @@ def characterise_sections(
     f_all = accel.apply(acc)
     turns = [sections[k] for k in SECTION_TURNS]
     sat = saturation_mask(gyr, gyro_spec.rails)
-    for name, s in zip(SECTION_TURNS, turns):
+    for name, s in zip(SECTION_TURNS, turns, strict=True):
         if sat[s].any():
             raise DegenerateInputError(f"turn section {name!r} reaches the gyro rails "
                                        f"({int(sat[s].any(axis=1).sum())} samples); turn more slowly")

@@ -45,7 +45,8 @@ def _sensor_arrays(gyr_S, acc_S, fs, mag_S) -> tuple[np.ndarray, np.ndarray, np.
                 "orientation filter integrates every sample, so fill or cut the gap first")
         arrays.append(a)
     if arrays[1].shape != arrays[0].shape or (arrays[2] is not None and arrays[2].shape != arrays[0].shape):
-        shapes = ", ".join(f"{n} {a.shape}" for n, a in zip(("gyr_S", "acc_S", "mag_S"), arrays) if a is not None)
+        named = zip(("gyr_S", "acc_S", "mag_S"), arrays, strict=True)
+        shapes = ", ".join(f"{n} {a.shape}" for n, a in named if a is not None)
         raise DegenerateInputError(f"the sensor arrays differ in length ({shapes}); give the same samples")
     if arrays[0].shape[0] < 2:
         raise DegenerateInputError("an orientation filter needs at least two samples")

@@ -257,6 +257,6 @@ def broad_published(name: str) -> pd.DataFrame:
     """:data:`BROAD_PUBLISHED` for one trial, as a table like :func:`broad_scores`'."""
     import pandas as pd
 
-    rows = {f: dict(zip(("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg"), v))
+    rows = {f: dict(zip(("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg"), v, strict=True))
             for (t, f), v in BROAD_PUBLISHED.items() if t == name}
     return pd.DataFrame(rows).T.rename_axis("filter")

@@ -75,7 +75,7 @@ def rigid_body_kinematics(pose, t, h=2.0e-4, chunk=40000):
     om, omd, acc = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
     for s in range(0, n, chunk):
         tt = t[s:s + chunk]
-        Rs, ps = zip(*(pose(tt + k * h) for k in (-2, -1, 0, 1, 2)))
+        Rs, ps = zip(*(pose(tt + k * h) for k in (-2, -1, 0, 1, 2)), strict=True)
         Rs, ps = np.stack(Rs), np.stack(ps)
         Rc = Rs[2]
         Rd = np.tensordot(_D1, Rs, axes=1) / h

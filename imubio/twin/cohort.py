@@ -183,7 +183,7 @@ def generate_cohort(out_dir, n: int, seed: int = DEFAULT_SEED, progress: bool = 
         rel: list[str] = []
         with tqdm(total=len(configs), desc="imubio cohort", unit="subject", file=sys.stderr,
                   disable=not progress) as bar:
-            for folder, cfg in zip(folders, configs):
+            for folder, cfg in zip(folders, configs, strict=True):
                 root = tmp / folder
                 cmd = f".venv/bin/python -m imubio generate --cohort {len(configs)} --seed {seed} --out DIR"
                 files = write_study(root, cfg, lambda r: None, title=f"{folder}/", regenerate=cmd)
@@ -192,7 +192,7 @@ def generate_cohort(out_dir, n: int, seed: int = DEFAULT_SEED, progress: bool = 
                 bar.update(1)
         record = {"n_subjects": len(configs), "seed": seed, "ranges": COHORT_RANGES,
                   "overrides": {k: (list(v) if isinstance(v, tuple) else v) for k, v in overrides.items()},
-                  "subjects": [_subject_record(f, c) for f, c in zip(folders, configs)]}
+                  "subjects": [_subject_record(f, c) for f, c in zip(folders, configs, strict=True)]}
         (tmp / "cohort.json").write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
         return rel + ["cohort.json"]
 

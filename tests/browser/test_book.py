@@ -129,9 +129,9 @@ def pages(site, browser):
                 continue
             errors: list[str] = []
             failed: list[str] = []
-            on_console = lambda m: errors.append(m.text) if m.type == "error" else None  # noqa: E731
-            on_error = lambda e: errors.append(str(e))  # noqa: E731
-            on_response = lambda r: failed.append(f"{r.status} {r.url}") if r.status >= 400 else None  # noqa: E731
+            on_console = lambda m, errors=errors: errors.append(m.text) if m.type == "error" else None  # noqa: E731
+            on_error = lambda e, errors=errors: errors.append(str(e))  # noqa: E731
+            on_response = lambda r, failed=failed: failed.append(f"{r.status} {r.url}") if r.status >= 400 else None  # noqa: E731
             page.on("console", on_console)
             page.on("pageerror", on_error)
             page.on("response", on_response)

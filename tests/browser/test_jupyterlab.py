@@ -398,7 +398,7 @@ def test_notebook_runs_in_jupyterlab(browser, lab, notebook):
         state = page.evaluate(_STATE_JS)
         cells = page.evaluate(_OUTPUTS_JS)
         problems = []
-        for cell, src in zip(cells, state["cells"]):
+        for cell, src in zip(cells, state["cells"], strict=True):
             where = f"code cell {cell['index'] + 1} {cell['prompt']}"
             # JupyterLab renders an exception's traceback with the stderr MIME type too.
             for err in cell["errors"] + cell["stderr"]:
