@@ -279,8 +279,58 @@ def test_gaitmap_swing_phases_agree_better_than_the_whole_walk():
         ev = events[events["foot"] == side]
         t_imu = cmp.time + cmp.lag_s
         mask = np.zeros(t_imu.size, bool)
-        for tc, ic in zip(ev["tc"] / GAIT_IMU_RATE, ev["ic"] / GAIT_IMU_RATE):
+        for tc, ic in zip(ev["tc"] / GAIT_IMU_RATE, ev["ic"] / GAIT_IMU_RATE, strict=True):
             mask |= (t_imu >= tc) & (t_imu <= ic)
         np.testing.assert_array_equal(mask, cmp.imu_window(ev["tc"] / GAIT_IMU_RATE, ev["ic"] / GAIT_IMU_RATE))
         m_whole, m_swing = cmp.metrics(), cmp.metrics(mask)
         assert m_swing.loc["low-pass", "rmse_|ω| [°/s]"] < m_whole.loc["low-pass", "rmse_|ω| [°/s]"]
+
+
+# ------------------------------------------------- notebook 05's claims, from its text
+def test_broad_claims_of_notebook_05():
+    # "the same lag twice", "a few tenths of a degree", an offset "under 1 °/s"; each stage
+    # improves on the one before as the text orders them; the gyro's gain on trial 07 is
+    # 0.3–0.4 % high and within 0.2 % on trial 24
+    results = {key[:2]: motion_result("broad", key) for key in BROAD_TRIALS}
+    table = pd.concat([r.alignment_table() for r in results.values()])
+    assert table["lag [ms]"].between(3.5, 5.0).all() and np.ptp(table["lag [ms]"]) < 0.3, table
+    assert (table["R_B_S angle [°]"] < 0.5).all() and (table["|bias| [°/s]"] < 1.0).all(), table
+    for r in results.values():
+        m = r.stage_table().droplevel("trial")
+        rmse = m.filter(like="rmse")
+        assert (rmse.loc["aligned"] < rmse.loc["as shipped"]).all(), m
+        assert (rmse.loc["low-pass"] < 0.5 * rmse.loc["bias removed"]).all(), m
+        assert (m.loc["low-pass"].filter(like="r_") > 0.999).all(), m
+    gain = {k: next(iter(r.comparisons.values())).scale() for k, r in results.items()}
+    assert 1.002 < gain["07"].min() and gain["07"].max() < 1.005, gain
+    assert np.abs(gain["24"] - 1).max() < 0.002, gain
+
+
+def test_gaitmap_claims_of_notebook_05():
+    # the lag (about 2 ms) and R_B_S to about a degree; the residual rotation from gaitmap's
+    # own foot frame 25–30°; ω_x the worst axis; the swing phases and the low-pass halving
+    # the error; the shoe markers near 1 mm in swing; the heel–toe distance changing by ~3 cm
+    from imubio import markers, rotations
+    from imubio.recordings import load_markers
+
+    events = pd.read_csv(REAL / "gaitmap" / "stride_events.csv")
+    R_F_gaitmap = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # gaitmap's x toe, y left, z up
+    for side in ("left", "right"):
+        r = motion_result("gaitmap", side)
+        table = r.alignment_table().loc["walking"]
+        cmp, strides = r.comparisons["walking"], events[events["foot"] == side]
+        swing = cmp.imu_window(strides["tc"] / GAIT_IMU_RATE, strides["ic"] / GAIT_IMU_RATE)
+        turn = np.degrees(rotations.rotation_angle(r.alignments["walking"].R_B_S @ R_F_gaitmap.T))
+        whole, sw = cmp.metrics(), cmp.metrics(swing)
+        fit_mm = r.segments["walking"].fit_rms * 1e3
+        labels = list(r.study.segment.cluster)
+        pairs = markers.pair_distance_ranges(load_markers(r.study.trials[0]).markers(labels), labels)
+        assert table["lag [ms]"] < 5.0 and table["predicted error [°]"] < 1.5, table
+        assert 20.0 < turn < 35.0, turn
+        assert whole.loc["low-pass", "rmse_x [°/s]"] == whole.loc["low-pass"].filter(like="rmse_").iloc[:3].max()
+        low, unfiltered = whole.loc["low-pass", "rmse_|ω| [°/s]"], whole.loc["bias removed", "rmse_|ω| [°/s]"]
+        assert sw.loc["low-pass", "rmse_|ω| [°/s]"] < low < 0.6 * unfiltered, (sw, whole)
+        assert sw.loc["low-pass", "r_|ω|"] > 0.95, sw
+        assert np.median(fit_mm[swing]) < np.median(fit_mm) < 1.5, fit_mm
+        heel_toe = pairs.query("a.str.endswith('FCC') and b.str.endswith('TOE')")["range_m"].item()
+        assert heel_toe > 0.02, pairs
