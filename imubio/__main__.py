@@ -71,7 +71,7 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _main(argv: list[str] | None = None) -> int:  # noqa: C901 (one branch per subcommand, each a few calls)
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="imubio", description=__doc__)
     parser.add_argument("--version", action="version", version=f"imubio {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -183,112 +183,156 @@ def _main(argv: list[str] | None = None) -> int:  # noqa: C901 (one branch per s
                                      "the labels it names, units, the markers' length unit and each IMU clock. "
                                      "Exit 0 when there is no problem, 2 when there is (each named).")
     chk.add_argument("study", help="a study .toml file")
+    return parser
 
+
+def _check(args, parser) -> int:
+    from imubio.study_check import check_study
+
+    ok, lines = check_study(args.study)
+    print("\n".join(lines))
+    return 0 if ok else 2
+
+
+def _inspect(args, parser) -> int:
+    from imubio.inspect_files import inspect_any, inspect_json
+
+    if args.json:
+        import json
+
+        print(json.dumps(inspect_json(args.file), indent=2, ensure_ascii=False))
+        return 0
+    text = inspect_any(args.file)
+    print(text, end="" if text.endswith("\n") else "\n")
+    return 0
+
+
+def _compare(args, parser) -> int:
+    from imubio.reproducibility import compare_results
+
+    same, lines = compare_results(args.a, args.b)
+    print("\n".join(lines[-1:] if args.quiet else lines))
+    return 0 if same else 1
+
+
+def _generate(args, parser) -> int:
+    if args.cohort is not None and args.knee:
+        parser.error("--knee writes one session; it does not go with --cohort")
+    if args.cohort is None:
+        if args.seed is not None:
+            parser.error("--seed goes with --cohort; the default twin's seed is fixed in TwinConfig")
+        from imubio.twin import generate
+        from imubio.twin.writer import KNEE_CONFIG
+
+        if args.knee:
+            generate(Path(args.out or "data/knee"), KNEE_CONFIG, progress=not args.quiet)
+        else:
+            generate(Path(args.out or "data"), progress=not args.quiet)
+    else:
+        if args.out is None:
+            parser.error("--cohort needs --out DIR (a new or empty folder)")
+        if args.cohort < 1:
+            parser.error(f"--cohort {args.cohort}: give a number of subjects >= 1")
+        from imubio.twin import generate_cohort
+        from imubio.twin.cohort import DEFAULT_SEED
+
+        seed = DEFAULT_SEED if args.seed is None else args.seed
+        studies = generate_cohort(Path(args.out), args.cohort, seed, progress=not args.quiet)
+        if not args.quiet:
+            print(f"imubio generate: wrote {len(studies)} subjects to {args.out}", file=sys.stderr)
+    return 0
+
+
+def _init(args, parser) -> int:
+    from imubio.suite_init import init
+
+    init(args.dir, progress=not args.quiet)
+    return 0
+
+
+def _reproduce(args, parser) -> int:
+    from imubio.runner import reproduce
+
+    reproduce(args.notebooks, jobs=args.jobs)
+    return 0
+
+
+def _run(args, parser) -> int:
+    from imubio.runner import run_study
+
+    out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
+                    html=not args.no_html, trial_figures=args.trial_figures,
+                    figure_formats=tuple(f.strip() for f in args.figure_formats.split(",") if f.strip()),
+                    assert_goals=not args.record_goals)
+    if not args.quiet:
+        print(f"imubio run: wrote {out}", file=sys.stderr)
+    _say_warnings(Path(out))
+    return 0
+
+
+def _export(args, parser) -> int:
+    from imubio.opensense_session import export_session
+    from imubio.opensim_export import export_opensim
+    from imubio.session import load_session
+    from imubio.study import SENSOR_ENV, load_study
+
+    session = load_session(args.study)
+    if args.to == "bids":
+        from imubio.bids_export import export_bids
+
+        if args.sensor or args.heading or args.heading_base:
+            parser.error("--sensor, --heading and --heading-base go with --to opensim; a BIDS export "
+                         "holds every sensor")
+        written = export_bids(session, args.out, progress=not args.quiet)
+        if not args.quiet:
+            print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
+        return 0
+    one = args.sensor is not None or bool(os.environ.get(SENSOR_ENV)) or not session.listed
+    if one and (args.heading or args.heading_base):
+        parser.error("--heading and --heading-base go with a session's export (no --sensor, "
+                     f"no {SENSOR_ENV}); one sensor's export keeps its filter's heading")
+    if one:
+        written = export_opensim(load_study(args.study, sensor=args.sensor), args.out,
+                                 progress=not args.quiet)
+    else:
+        written = export_session(session, args.out, heading=args.heading, base=args.heading_base,
+                                 progress=not args.quiet)
+    if not args.quiet:
+        print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
+    return 0
+
+
+def _cohort(args, parser) -> int:
+    from imubio.cohort import run_cohort
+
+    out = run_cohort(args.studies, args.out, workers=args.workers, scheduler=args.scheduler,
+                     notebooks=not args.results_only, table_format=args.format,
+                     keep_going=args.keep_going,
+                     progress=not args.quiet)
+    if not args.quiet:
+        print(f"imubio cohort: wrote {out}", file=sys.stderr)
+    return 0
+
+
+#: Each subcommand's function: (parsed arguments, the parser for its usage errors) -> exit code.
+COMMANDS = {
+    "check": _check,
+    "inspect": _inspect,
+    "compare": _compare,
+    "generate": _generate,
+    "init": _init,
+    "reproduce": _reproduce,
+    "run": _run,
+    "export": _export,
+    "cohort": _cohort,
+}
+
+
+def _main(argv: list[str] | None = None) -> int:
+    parser = _parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "check":
-            from imubio.study_check import check_study
-
-            ok, lines = check_study(args.study)
-            print("\n".join(lines))
-            return 0 if ok else 2
-        if args.command == "inspect":
-            from imubio.inspect_files import inspect_any, inspect_json
-
-            if args.json:
-                import json
-
-                print(json.dumps(inspect_json(args.file), indent=2, ensure_ascii=False))
-                return 0
-            text = inspect_any(args.file)
-            print(text, end="" if text.endswith("\n") else "\n")
-        elif args.command == "compare":
-            from imubio.reproducibility import compare_results
-
-            same, lines = compare_results(args.a, args.b)
-            print("\n".join(lines[-1:] if args.quiet else lines))
-            return 0 if same else 1
-        elif args.command == "generate":
-            if args.cohort is not None and args.knee:
-                parser.error("--knee writes one session; it does not go with --cohort")
-            if args.cohort is None:
-                if args.seed is not None:
-                    parser.error("--seed goes with --cohort; the default twin's seed is fixed in TwinConfig")
-                from imubio.twin import generate
-                from imubio.twin.writer import KNEE_CONFIG
-
-                if args.knee:
-                    generate(Path(args.out or "data/knee"), KNEE_CONFIG, progress=not args.quiet)
-                else:
-                    generate(Path(args.out or "data"), progress=not args.quiet)
-            else:
-                if args.out is None:
-                    parser.error("--cohort needs --out DIR (a new or empty folder)")
-                if args.cohort < 1:
-                    parser.error(f"--cohort {args.cohort}: give a number of subjects >= 1")
-                from imubio.twin import generate_cohort
-                from imubio.twin.cohort import DEFAULT_SEED
-
-                seed = DEFAULT_SEED if args.seed is None else args.seed
-                studies = generate_cohort(Path(args.out), args.cohort, seed, progress=not args.quiet)
-                if not args.quiet:
-                    print(f"imubio generate: wrote {len(studies)} subjects to {args.out}", file=sys.stderr)
-        elif args.command == "init":
-            from imubio.suite_init import init
-
-            init(args.dir, progress=not args.quiet)
-        elif args.command == "reproduce":
-            from imubio.runner import reproduce
-
-            reproduce(args.notebooks, jobs=args.jobs)
-        elif args.command == "run":
-            from imubio.runner import run_study
-
-            out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
-                            html=not args.no_html, trial_figures=args.trial_figures,
-                            figure_formats=tuple(f.strip() for f in args.figure_formats.split(",") if f.strip()),
-                            assert_goals=not args.record_goals)
-            if not args.quiet:
-                print(f"imubio run: wrote {out}", file=sys.stderr)
-            _say_warnings(Path(out))
-        elif args.command == "export":
-            from imubio.opensense_session import export_session
-            from imubio.opensim_export import export_opensim
-            from imubio.session import load_session
-            from imubio.study import SENSOR_ENV, load_study
-
-            session = load_session(args.study)
-            if args.to == "bids":
-                from imubio.bids_export import export_bids
-
-                if args.sensor or args.heading or args.heading_base:
-                    parser.error("--sensor, --heading and --heading-base go with --to opensim; a BIDS export "
-                                 "holds every sensor")
-                written = export_bids(session, args.out, progress=not args.quiet)
-                if not args.quiet:
-                    print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
-                return 0
-            one = args.sensor is not None or bool(os.environ.get(SENSOR_ENV)) or not session.listed
-            if one and (args.heading or args.heading_base):
-                parser.error("--heading and --heading-base go with a session's export (no --sensor, "
-                             f"no {SENSOR_ENV}); one sensor's export keeps its filter's heading")
-            if one:
-                written = export_opensim(load_study(args.study, sensor=args.sensor), args.out,
-                                         progress=not args.quiet)
-            else:
-                written = export_session(session, args.out, heading=args.heading, base=args.heading_base,
-                                         progress=not args.quiet)
-            if not args.quiet:
-                print(f"imubio export: wrote {len(written)} files to {args.out}", file=sys.stderr)
-        elif args.command == "cohort":
-            from imubio.cohort import run_cohort
-
-            out = run_cohort(args.studies, args.out, workers=args.workers, scheduler=args.scheduler,
-                             notebooks=not args.results_only, table_format=args.format,
-                             keep_going=args.keep_going,
-                             progress=not args.quiet)
-            if not args.quiet:
-                print(f"imubio cohort: wrote {out}", file=sys.stderr)
+        return COMMANDS[args.command](args, parser)
     except KeyboardInterrupt:
         print("imubio: interrupted; nothing was moved into place", file=sys.stderr)
         return 130
@@ -301,7 +345,6 @@ def _main(argv: list[str] | None = None) -> int:  # noqa: C901 (one branch per s
             return 130
         print(f"imubio: error: {err}", file=sys.stderr)
         return 2
-    return 0
 
 
 if __name__ == "__main__":
