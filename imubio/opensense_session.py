@@ -47,7 +47,7 @@ import numpy as np
 from imubio import joint_imu, rotations
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError, StudyError
 from imubio.marker_files import write_trc
-from imubio.opensim_export import MANIFEST, R_O_W, _inputs, _quat, _refuse_inputs
+from imubio.opensim_export import MANIFEST, R_O_E, _inputs, _quat, _refuse_inputs
 from imubio.opensim_files import (
     format_rotation,
     opensim_from_lab,
@@ -246,7 +246,7 @@ def session_orientations(session, chains: dict, name: str, R_O_G: np.ndarray, *,
     columns, base = session_columns(session), heading_base(session, base)
     time, _, _ = chains[base].segment_pose(name)
     time = np.asarray(time, float)
-    R_W_G = R_O_W.T @ np.asarray(R_O_G, float)
+    R_W_G = R_O_E.T @ np.asarray(R_O_G, float)
     imu = {s: _imu_on(r, name, time) for s, r in chains.items()}
     markers = {s: _markers_on(r, name, time, R_W_G) for s, r in chains.items()}
     # the still start from every gyro, not from the filters (their start-up transient reads tens of °/s)
@@ -258,7 +258,7 @@ def session_orientations(session, chains: dict, name: str, R_O_G: np.ndarray, *,
         imu = _heading_by_markers(imu, markers, mask, name)
     else:
         imu = _heading_by_joints(session, imu, mask, base, name)
-    R_O_B_imu = {s: R_O_W @ R for s, R in imu.items()}
+    R_O_B_imu = {s: R_O_E @ R for s, R in imu.items()}
     theta = _forward_heading_rad(R_O_B_imu[base][still])
     return SessionTrial(name, time, {columns[s]: _quat(R) for s, R in R_O_B_imu.items()},
                         {columns[s]: _quat(np.asarray(R_O_G) @ (R_W_G.T @ R)) for s, R in markers.items()},

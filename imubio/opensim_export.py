@@ -6,11 +6,11 @@ which writes per trial ``<trial>``:
 - ``<trial>.trc`` — every marker, in mm, in OpenSim's ground O (y up): ``p_O = R_O_G @ p_G``.
 - ``<trial>_orientations.sto`` — each sensor's **segment** orientation from the IMU
   alone: the calibrated IMU through the outlook's filter (VQF, 6-D:
-  :func:`imubio.orientation.outlook_trial`) gives ``R_W_S``; R_B_S (static poses or
-  motion) carries it into the segment, ``R_O_B = R_O_W R_W_S R_B_Sᵀ``, with W's z axis
-  (gravity) taken onto O's y axis. Its heading is the filter's own (a 6-D filter cannot
-  know it) and drifts; times are the IMU's samples on the optical clock (the measured lag
-  removed).
+  :func:`imubio.orientation.outlook_trial`) gives ``R_E_S`` (E: the filter's earth frame, z
+  up; docs/frames.md); R_B_S (static poses or motion) carries it into the segment,
+  ``R_O_B = R_O_E R_E_S R_B_Sᵀ``, with E's z axis (gravity) taken onto O's y axis. Its
+  heading is the filter's own (a 6-D filter cannot know it) and drifts; times are the IMU's
+  samples on the optical clock (the measured lag removed).
 - ``<trial>_markers_orientations.sto`` — the same segments' orientation from the
   markers (the "marker IMU"), ``R_O_B = R_O_G R_G_B``, at the marker rate, so the same
   OpenSense tools run on both.
@@ -52,8 +52,8 @@ __all__ = ["SegmentOrientations", "segment_orientations", "export_opensim", "MAN
 
 #: The file an export leaves in its folder; an earlier export is recognised by it.
 MANIFEST = "opensim_export.json"
-#: Rotation taking a z-up earth frame (the filter's W) onto OpenSim's y-up ground.
-R_O_W = opensim_from_lab([0.0, 0.0, 1.0])
+#: Rotation taking a z-up earth frame (a filter's E, docs/frames.md) onto OpenSim's y-up ground.
+R_O_E = opensim_from_lab([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -118,10 +118,10 @@ def segment_orientations(result, name: str, R_O_G: np.ndarray) -> SegmentOrienta
     column = _column(result.study)
     # the outlook's filter (VQF, 6-D) on the calibrated IMU, carried into B by R_B_S
     time_imu, rate_imu, omega_S, f_S = result.imu_in_si(name)
-    R_W_S = rotations.matrix_from_quat(orientation_vqf(omega_S, f_S, rate_imu))
+    R_E_S = rotations.matrix_from_quat(orientation_vqf(omega_S, f_S, rate_imu))
     R_B_S = result.R_B_S_of(name)
     time_mk, rate_mk, R_G_B = result.segment_pose(name)
-    q_imu = _quat(R_O_W @ R_W_S @ np.asarray(R_B_S).T)
+    q_imu = _quat(R_O_E @ R_E_S @ np.asarray(R_B_S).T)
     q_mk = _quat(np.asarray(R_O_G) @ R_G_B)
     return SegmentOrientations(name, np.asarray(time_imu, float), float(rate_imu), {column: q_imu},
                                np.asarray(time_mk, float), float(rate_mk), {column: q_mk})
@@ -215,7 +215,7 @@ def _write_export(study: Study, result, out: Path, column: str, R_O_G, up_G, fra
         seg = segment_orientations(result, rec.name, R_O_G)
         say(write_orientations_sto(
             out / f"{rec.name}_orientations.sto", seg.time_imu, seg.imu, rate_hz=seg.rate_imu,
-            header={**common, "imubio_source": "IMU alone: VQF 6-D on the calibrated IMU, R_W_S carried by "
+            header={**common, "imubio_source": "IMU alone: VQF 6-D on the calibrated IMU, R_E_S carried by "
                                                 "R_B_S into B, filter's z (gravity) onto O's y; heading "
                                                 "the filter's own (drifts); IMU samples on the optical "
                                                 "clock (lag removed)"}))
