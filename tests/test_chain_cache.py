@@ -1,7 +1,9 @@
 """The chain once per run (imubio.chain_cache): a stored result is used only for its own study,
 recordings and library; anything else is computed afresh."""
 
+import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
@@ -74,3 +76,28 @@ def test_run_twice_after_editing_a_sample_gives_new_numbers(tmp_path):
     trial = _edit_one_gyro_sample(lab)
     second = json.loads((run_study(lab, out, progress=False, html=False) / "results.json").read_text())
     assert first["trials"][trial]["omega_B_rmse_deg_s"] != second["trials"][trial]["omega_B_rmse_deg_s"]
+
+
+def _files_by_kind(study):
+    """One file of each kind the study names, as a lab's study file lists them."""
+    trial = study.sit_to_stand[0]
+    return {"study file": Path(study.path), "characterisation": study.characterisation[0].csv,
+            "static pose": study.poses[0].c3d, "trial's IMU": trial.csv, "trial's markers": trial.c3d}
+
+
+def test_chain_cache_key_covers_every_kind_of_input(tmp_path):
+    # each kind of file the chain reads, edited once (one byte appended), gives another key,
+    # so a run's stored chain is never served for it; the same edit undone gives the old key back
+    lab = small_study(tmp_path / "lab", imu_source="csv")
+    study = load_study(lab)
+    before = chain_cache.study_key(study)
+    for kind, path in _files_by_kind(study).items():
+        assert path is not None and path.is_file(), kind
+        original = path.read_bytes()
+        path.write_bytes(original + b"\n")
+        assert chain_cache.study_key(load_study(lab)) != before, kind
+        path.write_bytes(original)
+    assert chain_cache.study_key(load_study(lab)) == before
+    # a key of the study in memory (another cut-off, say) differs too
+    edited = dataclasses.replace(study, max_gap_s=study.max_gap_s * 2)
+    assert chain_cache.study_key(edited) != before
