@@ -63,7 +63,7 @@ class ChainResult:
     """The interface both chains' results share (module notes); not made directly.
 
     Subclasses set :attr:`alignment` and :attr:`headline_stage`, hold ``study``,
-    ``warnings`` and ``comparisons``, and implement :meth:`metrics`,
+    ``warnings``, ``comparisons`` and ``imu`` (per trial, with ``saturated``), and implement :meth:`metrics`,
     :meth:`trial_figures` and :meth:`study_figures`.
     """
 
@@ -88,6 +88,17 @@ class ChainResult:
     def study_figures(self) -> dict:
         """The study-level figures of ``results.json`` (calibration, alignment, pooled metrics)."""
         raise NotImplementedError
+
+    @property
+    def up_G(self) -> np.ndarray:
+        """The lab's up in G (unit 3-vector): the study's ``poses.lab_up``, unless the chain
+        measured the vertical (the static poses do)."""
+        return np.asarray(self.study.lab_up, float)
+
+    def rail_flags(self, name: str) -> np.ndarray | None:
+        """Trial ``name``'s IMU samples at a rail (bool, (N,) on the IMU's samples), or None
+        when the chain does not know the rails (a logger's SI output without a sensor model)."""
+        return self.imu[name].saturated
 
     def R_B_S_of(self, name: str) -> np.ndarray:
         """R_B_S (3×3) that trial ``name`` is compared with: the study's, or the trial's own."""

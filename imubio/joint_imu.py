@@ -256,8 +256,7 @@ def _saturated_on(result, name, t_imu, time):
     """The chain's rail flags of trial ``name`` (IMU samples, at ``t_imu`` on the optical
     clock) on ``time``: a sample is flagged when a flagged IMU sample lies within one
     IMU interval. All False when the chain keeps no flags."""
-    imu = getattr(result, "imu", None)
-    flags = getattr(imu.get(name), "saturated", None) if isinstance(imu, dict) else None
+    flags = result.rail_flags(name)
     if flags is None or len(flags) != len(t_imu):
         return np.zeros(len(time), bool)
     near = np.interp(time, t_imu, np.asarray(flags, float), left=0.0, right=0.0)
@@ -303,8 +302,7 @@ def _gyro_on(result, name: str, time: np.ndarray) -> np.ndarray:
     chain's rail flags (where it keeps them)."""
     t_imu, fs, omega_S, _ = result.imu_in_si(name)
     omega_S = np.array(omega_S, float)
-    imu = getattr(result, "imu", None)
-    flags = getattr(imu.get(name), "saturated", None) if isinstance(imu, dict) else None
+    flags = result.rail_flags(name)
     if flags is not None and len(flags) == len(t_imu):
         guard = int(np.ceil(RAIL_GUARD_S * fs))
         near = np.convolve(np.asarray(flags, float), np.ones(2 * guard + 1), mode="same") > 0

@@ -407,7 +407,7 @@ def export_session(session, out_dir: str | os.PathLike, *, chains: dict | None =
     if heading not in HEADINGS:
         raise StudyError(f"heading is {heading!r}; expected one of {', '.join(HEADINGS)}")
     result = chains[base]
-    up_G = result.segment_cal.up_G if hasattr(result, "segment_cal") else session.study(base).lab_up
+    up_G = result.up_G
     R_O_G = opensim_from_lab(up_G)
     with target_lock(out, "wait for the other export to finish"):
         work = work_folder(out)

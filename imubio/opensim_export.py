@@ -182,7 +182,7 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
     if result is None:
         result = pipeline.run(study)
     # The lab's measured vertical when the static poses give one, else the study's lab_up.
-    up_G = result.segment_cal.up_G if hasattr(result, "segment_cal") else study.lab_up
+    up_G = result.up_G
     R_O_G = opensim_from_lab(up_G)
     rot = format_rotation(R_O_G)
     frame_note = (f"ground O of OpenSim (y up) from the lab frame G: p_O = R_O_G p_G, R_O_G = {rot} "

@@ -656,6 +656,11 @@ class StudyResult(ChainResult):
     alignment: ClassVar[str] = "static_poses"
     headline_stage: ClassVar[str] = STAGE
 
+    @property
+    def up_G(self) -> np.ndarray:
+        """The true vertical in G, measured with R_B_S in the static poses (02)."""
+        return self.segment_cal.up_G
+
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per trial and axis (one row each; see ``TrialComparison.metrics``)."""
         return pd.concat([c.metrics() for c in self.comparisons.values()], ignore_index=True)

@@ -40,7 +40,7 @@ def compared_table(result, name: str) -> pd.DataFrame:
     """Trial ``name``'s two systems as the metrics compare them (see the module notes)."""
     c = result.comparisons[name]
     cols = {"time_s": c.time}
-    if hasattr(c, "omega_markers_B"):  # the static-pose chain: on the IMU's samples, COM force too
+    if result.alignment == "static_poses":  # on the IMU's samples, COM force too
         series = {"omega_B_imu": (c.omega_imu_B, "rad/s"), "omega_B_markers": (c.omega_markers_B, "rad/s"),
                   "f_com_B_imu": (c.f_imu_B, "m/s^2"), "f_com_B_markers": (c.f_markers_B, "m/s^2")}
         used = c.used

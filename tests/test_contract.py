@@ -161,3 +161,18 @@ def test_gravity_has_one_home():
                 homes.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert all(h.startswith("imubio/units.py:") for h in homes), homes
     assert len(homes) == 2, homes
+
+
+def test_both_chains_answer_up_and_rail_flags(chain_results):
+    # the exports and the knee ask these of either chain, never probing which it is
+    static, moving = chain_results["static_poses"], chain_results["motion"]
+    assert np.allclose(static.up_G, static.segment_cal.up_G)
+    assert 0.0 < np.degrees(np.arccos(static.up_G[2])) < 1.0  # the twin's lab tilted by 0.2°
+    assert np.array_equal(moving.up_G, moving.study.lab_up)
+    for result in (static, moving):
+        for name in result.trial_names:
+            flags = result.rail_flags(name)
+            t, _, omega_S, _ = result.imu_in_si(name)
+            assert flags is None or (flags.dtype == bool and flags.shape == t.shape == omega_S[:, 0].shape)
+    fast = [n for n in static.trial_names if "fast" in n]
+    assert fast and static.rail_flags(fast[0]).any()  # the twin's fast rise clips the gyro
