@@ -75,18 +75,15 @@ def export_bids(study, out_dir: str | os.PathLike, *, chains: dict | None = None
     """
     from imubio import pipeline
     from imubio.errors import StudyError
-    from imubio.opensim_export import _inputs, _refuse_inputs
     from imubio.session import Session, load_session
     from imubio.study import Study
 
     session = study if isinstance(study, Session) else load_session(study.path if isinstance(study, Study) else study)
     out = Path(out_dir)
-    for one in session.studies.values():
-        _refuse_inputs(out, _inputs(one))
+    check_target(out, "export", [f for s in session.studies.values() for f in s.input_files()])
     if not any(s.sit_to_stand for s in session.studies.values()):
         raise StudyError(f"{session.path}: no trials to export ([sit_to_stand] or [trials]); a study of the "
                          "sensor alone has none")
-    check_target(out, "export")
     if chains is None:
         chains = {name: pipeline.run(s) for name, s in session.studies.items()}
     with target_lock(out, "wait for the other export to finish"):

@@ -15,7 +15,6 @@ so a notebook shows the same output either way.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import os
 import pickle
@@ -41,21 +40,10 @@ def _library_digest() -> bytes:
     return h.digest()
 
 
-def _study_files(study) -> list[Path]:
-    files = [Path(study.path)] if getattr(study, "path", None) else []
-    for recs in (study.characterisation, study.poses, study.sit_to_stand, study.trials):
-        for rec in recs:
-            files += [v for f in dataclasses.fields(rec) if isinstance(v := getattr(rec, f.name), Path)]
-    # a calibration or sections file edited since must not serve the old result
-    files += [Path(p) for p in (study.ground_truth, study.calibration_file, study.sections)
-              if p is not None]
-    return list(dict.fromkeys(files))
-
-
 def study_key(study) -> str:
     """SHA-256 (hex) of the library, the study file and every file the study names."""
     h = hashlib.sha256(_library_digest())
-    for path in _study_files(study):
+    for path in study.input_files():
         h.update(str(path).encode())
         h.update(path.read_bytes() if path.is_file() else b"<missing>")
     h.update(repr(study).encode())  # a study edited in memory (dataclasses.replace) is another study

@@ -47,7 +47,7 @@ import numpy as np
 from imubio import joint_imu, rotations
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError, StudyError
 from imubio.marker_files import write_trc
-from imubio.opensim_export import MANIFEST, R_O_E, _inputs, _quat, _refuse_inputs
+from imubio.opensim_export import MANIFEST, R_O_E, _quat
 from imubio.opensim_files import (
     format_rotation,
     opensim_from_lab,
@@ -392,8 +392,7 @@ def export_session(session, out_dir: str | os.PathLike, *, chains: dict | None =
     columns = session_columns(session)
     base = heading_base(session, base)
     out = Path(out_dir)
-    _refuse_inputs(out, set().union(*(_inputs(s) for s in session.studies.values())))
-    check_target(out, "export")
+    check_target(out, "export", [f for s in session.studies.values() for f in s.input_files()])
     if chains is None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

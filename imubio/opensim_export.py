@@ -127,23 +127,6 @@ def segment_orientations(result, name: str, R_O_G: np.ndarray) -> SegmentOrienta
                                np.asarray(time_mk, float), float(rate_mk), {column: q_mk})
 
 
-def _inputs(study: Study) -> set[Path]:
-    files = {study.path.resolve()}
-    for rec in study.characterisation + study.noise + study.poses + study.sit_to_stand + study.trials:
-        for p in (rec.c3d, rec.csv, rec.hdf5, rec.pose, rec.trc, rec.markers_csv, rec.imu):
-            if p is not None:
-                files.add(Path(p).resolve())
-    return files
-
-
-def _refuse_inputs(out: Path, inputs: set[Path]) -> None:
-    """The study's own files may not be in DIR: the export must never replace them."""
-    hit = sorted(str(p) for p in inputs if out.resolve() in p.parents)
-    if hit:
-        raise StudyError(f"--out {out}: the study's own files are there ({hit[0]}, ...); export into "
-                         "a folder of its own")
-
-
 def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *, result=None,
                    progress: bool = False) -> list[Path]:
     """Write every trial's markers (TRC) and segment orientations (OpenSense .sto) into DIR.
@@ -177,8 +160,7 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
     study = study if isinstance(study, Study) else load_study(study)
     column = _column(study)
     out = Path(out_dir)
-    _refuse_inputs(out, _inputs(study))
-    check_target(out, "export")          # refused before the chain runs, and again at the swap
+    check_target(out, "export", study.input_files())  # refused before the chain runs, and again at the swap
     if result is None:
         result = pipeline.run(study)
     # The lab's measured vertical when the static poses give one, else the study's lab_up.

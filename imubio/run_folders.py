@@ -136,8 +136,11 @@ def _refusal(out: Path, kind: str, what: str) -> RunError:
                     "your files out of it first")
 
 
-def check_target(out: Path, kind: str = "run") -> None:
+def check_target(out: Path, kind: str = "run", inputs=()) -> None:
     """Refuse an ``--out`` that ``imubio {kind}`` may not replace; return if it may.
+
+    ``inputs``: the files the command reads (``Study.input_files``); none may lie in ``out``,
+    which is swapped in whole (a study made of an earlier export's files would lose them).
 
     May be written: a folder that does not exist, an empty one, or one holding exactly
     the files its ``imubio_manifest.json`` lists (written by the same command), each
@@ -149,6 +152,10 @@ def check_target(out: Path, kind: str = "run") -> None:
 
     out = Path(out)
     resolved = out.resolve()
+    hit = sorted(str(p) for p in map(Path, inputs) if resolved in p.resolve().parents)
+    if hit:
+        raise RunError(f"--out {out}: the study's own files are there ({hit[0]}, ...); imubio {kind} "
+                       "writes into a folder of its own")
     for root in {PROJECT_ROOT, suite.PACKAGE.parent}:
         if resolved == root or root in resolved.parents and \
                 resolved.relative_to(root).parts[0] in ("notebooks", "figures", "data", "imubio"):

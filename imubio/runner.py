@@ -613,7 +613,7 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
     study_file = Path(study_path).resolve()
     session = load_session(study_file)  # a bad study stops here, before any kernel starts
     out = Path(out).absolute()
-    check_target(out, "run")
+    check_target(out, "run", [f for s in session.studies.values() for f in s.input_files()])
     if session.listed:
         return _run_session(session, out, jobs=jobs, progress=progress, html=html, notebooks=notebooks,
                             folder=folder, parameters={"study_path": str(study_file), "assert_goals": assert_goals,

@@ -20,6 +20,7 @@ shell and from a kernel whose working directory is ``notebooks/``.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import json
 import os
@@ -274,6 +275,17 @@ class Study:
     def root(self) -> Path:
         """The folder the study's paths are relative to."""
         return self.path.parent
+
+    def input_files(self) -> list[Path]:
+        """Every file the study reads, in a fixed order: the study file, each recording's files,
+        the ground truth, the calibration and sections files. What a run's result depends on
+        (:mod:`imubio.chain_cache`), and what no run may write over (:mod:`imubio.run_folders`)."""
+        files = [Path(self.path)] if self.path is not None else []
+        for recs in (self.characterisation, self.noise, self.poses, self.sit_to_stand):
+            for rec in recs:
+                files += [v for f in dataclasses.fields(rec) if isinstance(v := getattr(rec, f.name), Path)]
+        files += [Path(p) for p in (self.ground_truth, self.calibration_file, self.sections) if p is not None]
+        return list(dict.fromkeys(files))
 
     def truth(self) -> dict | None:
         """The ground-truth parameters (twin only), or None for a lab's own study."""

@@ -166,7 +166,6 @@ def test_opensense_thigh_flexion_matches_truth(osim, exported, tmp_path, monkeyp
 
 
 def test_export_refuses_a_folder_of_user_files(exported, tmp_path):
-    from imubio.errors import StudyError
     from imubio.run_folders import RunError
 
     study, result, out = exported
@@ -174,7 +173,7 @@ def test_export_refuses_a_folder_of_user_files(exported, tmp_path):
     with pytest.raises(RunError, match="imubio export did not write"):
         export_opensim(study, tmp_path, result=result)
     assert (tmp_path / "notes.txt").read_text() == "mine"
-    with pytest.raises(StudyError, match="study's own files are there"):
+    with pytest.raises(RunError, match="study.s own files are there"):
         export_opensim(study, DATA, result=result)
     # an earlier export is replaced as a whole
     again = export_opensim(study, out, result=result)

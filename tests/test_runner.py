@@ -132,6 +132,18 @@ def test_run_refuses_a_folder_of_other_files(study, tmp_path):
     assert (tmp_path / "mine.txt").read_text() == "keep me"
 
 
+def test_run_refuses_an_out_that_holds_the_studys_own_files(study, tmp_path):
+    # a run is swapped in whole: an --out above the study's recordings would take them with it,
+    # even when that folder was an earlier run's (a study made of its exported files)
+    from imubio.study import load_study
+
+    folder = Path(load_study(study).path).parent
+    before = sorted(p.name for p in folder.iterdir())
+    with pytest.raises(runner.RunError, match="the study's own files are there"):
+        runner.run_study(study, folder, progress=False, notebooks=False)
+    assert sorted(p.name for p in folder.iterdir()) == before
+
+
 def test_notebook_kind_marker_then_parameters_cell():
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("table_path = None")])
     nb.cells[0].metadata["tags"] = ["parameters"]
