@@ -272,7 +272,7 @@ def run_cohort(studies, out, *, workers: int | None = None, scheduler: str | Non
 
     subjects = expand_studies(studies)
     out = Path(out).absolute()
-    check_target(out, "cohort")
+    check_target(out, "cohort", [path for _, path in subjects])  # the studies' folders stay the user's
     with target_lock(out, "give another --out"):
         work = work_folder(out)
         client = cluster = None
