@@ -608,6 +608,64 @@ def estimate_lag_multi(
     return _peak_lag(cov, vx, vy, maxlag, fs, max_lag_s)
 
 
+def _stop_gain_squared(scale: NDArray, tan_f: NDArray, order: int) -> NDArray:
+    """``(1 − G)²`` of the two-pass bilinear Butterworth, shape (C, M), for C cut-offs given as
+    ``scale = 1 / tan(pi f_design / fs)`` and M frequencies as ``tan_f = tan(pi f / fs)``:
+    ``1 − G = 1 / (1 + (tan(pi f_design/fs) / tan(pi f/fs))^(2 order))``.
+
+    In place on one (C, M) array (a trial's C × M is about 2.7 MB; temporaries cost more
+    than the arithmetic), the power by repeated products (``**`` calls ``pow`` per element).
+    """
+    inv = np.multiply.outer(scale, tan_f)
+    np.multiply(inv, inv, out=inv)
+    np.reciprocal(inv, out=inv)  # (tan fd / tan f)^2
+    out = inv.copy() if order > 1 else inv
+    for _ in range(order - 1):
+        out *= inv
+    out += 1.0
+    np.reciprocal(out, out=out)
+    np.multiply(out, out, out=out)
+    return out
+
+
+def _residual_squares(x: NDArray, fs: float, grid: NDArray, order: int, min_run: int
+                      ) -> tuple[NDArray, int]:
+    """Sum of squares of ``x − lowpass(x, fs, fc, order)`` for every ``fc`` of ``grid``, from
+    the spectrum, and the number of samples summed (``x``: shape (N, K), NaN = missing).
+
+    Each gap-free stretch longer than ``min_run`` samples (the filter's edge padding, as
+    :func:`lowpass_runs` skips shorter ones) of each column counts. The stretch is extended
+    oddly about both of its end samples, as ``sosfiltfilt`` extends it at each edge, but
+    without end: minus the line through its end samples, that is a sine series (DST-I),
+    and the zero-phase filter multiplies each of its terms by its gain ``G(f) = |H(f)|²``
+    (a line passes unchanged). So the residual's sum of squares is
+    ``Σ_k (1 − G(f_k))² D_k²`` over the sine coefficients ``D_k``: one transform for every
+    cut-off, instead of one filtering per cut-off. It differs from the filtered residual
+    only near the stretch's ends, where ``sosfiltfilt`` pads a few samples instead.
+    """
+    from scipy.fft import dst
+
+    c = (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))  # lowpass's two-pass correction (_design)
+    scale = c / np.tan(np.pi * grid / fs)  # 1 / tan(pi f_design / fs) for each cut-off
+    squares, count = np.zeros(grid.size), 0
+    finite = np.isfinite(x)
+    groups: dict[bytes, list[int]] = {}  # columns with the same gaps transformed together
+    for j in range(x.shape[1]):
+        groups.setdefault(np.packbits(finite[:, j]).tobytes(), []).append(j)
+    for cols in groups.values():
+        for start, stop in zip(*true_runs(finite[:, cols[0]])):
+            n = stop - start
+            if n <= min_run:
+                continue
+            run = x[start:stop, cols]
+            line = run[:1] + (run[-1:] - run[:1]) * (np.arange(n) / (n - 1))[:, None]
+            power = (dst(run[1:-1] - line[1:-1], type=1, axis=0, norm="ortho") ** 2).sum(axis=1)
+            f = np.arange(1, n - 1) * (fs / (2.0 * (n - 1)))  # the sine terms' frequencies [Hz]
+            squares += (_stop_gain_squared(scale, np.tan(np.pi * f / fs), order) * power).sum(axis=1)
+            count += n * len(cols)
+    return squares, count
+
+
 def residual_analysis(
     x: ArrayLike,
     fs: float,
@@ -627,6 +685,15 @@ def residual_analysis(
     the lowest ``fc`` at which the residual curve comes down to that
     intercept (linear interpolation between grid points): the residual there is
     all noise and no signal.
+
+    The residuals come from the signal's spectrum, not from filtering once per cut-off:
+    the zero-phase filter's gain ``G(f)`` is known exactly, so the residual of each
+    cut-off is the power the filter removes, ``Σ (1 − G(f))² |X(f)|²``, over the sine
+    series of each stretch extended oddly about its end samples (one transform for the
+    whole grid). That is :func:`lowpass`'s residual but for its edge padding: on the
+    suite's data the residuals agree to 1e-5–7e-3 relative and the chosen cut-off to
+    0.01 Hz (``tests/test_signals.py`` checks it against the filtered residual on the
+    twin, the shipped real recordings and the motion benchmark's windows).
 
     Parameters
     ----------
@@ -682,23 +749,15 @@ def residual_analysis(
         raise DegenerateInputError(
             f"cutoffs has shape {grid.shape}; expected at least 4 increasing frequencies [Hz]."
         )
+    for fc in (grid[0], grid[-1]):  # the grid inside (0, fs/2) and the order valid, as lowpass checks
+        sos = _butter_sos(fs, fc, order, True)[0]
     if np.isfinite(x).all():
-        sos = _butter_sos(fs, grid[-1], order, True)[0]
-        _check_length(x, sos)  # cut-off, order and length checked as lowpass does
-        pad = _padlen(sos)  # the same for every cut-off (it depends on the order only)
-        ext = _odd_extension(x, pad)
-
-        def rms_residual(fc):  # lowpass's filter on the one extension, without its checks
-            return np.sqrt(np.mean((x - _two_passes(*_butter_sos(fs, fc, order, True), ext)[pad:-pad]) ** 2))
-
-        res = np.array([rms_residual(fc) for fc in grid])
-    else:  # gaps: every gap-free stretch filtered on its own, the residual pooled over them all
-        filtered = [lowpass_runs(x, fs, fc, order) for fc in grid]
-        used = np.isfinite(filtered[0])
-        if not used.any():
-            raise DegenerateInputError("x has no gap-free stretch long enough to filter; nothing "
-                                       "to choose a cut-off from")
-        res = np.array([np.sqrt(np.mean((x[used] - y[used]) ** 2)) for y in filtered])
+        _check_length(x, sos)  # as lowpass: too short for the filter's edge padding
+    squares, count = _residual_squares(x.reshape(len(x), -1), fs, grid, order, _padlen(sos))
+    if count == 0:
+        raise DegenerateInputError("x has no gap-free stretch long enough to filter; nothing "
+                                   "to choose a cut-off from")
+    res = np.sqrt(squares / count)
     lo = float(np.median(grid)) if noise_from_hz is None else float(noise_from_hz)
     band = grid >= lo
     if band.sum() < 3:

@@ -153,23 +153,99 @@ def test_resampler_is_scipys_not_a_knot_spline_built_once():
         assert np.array_equal(~finite, gap)
 
 
-def test_residual_analysis_residuals_are_those_of_scipys_filtfilt():
-    """The residual at each cut-off against rms(x − sosfiltfilt(butter(x))) from scipy, with
-    the design written out here (the two-pass −3 dB correction): rounding only."""
-    from scipy.signal import butter, sosfiltfilt
+def _butter_two_pass(fs, fc, order=2):
+    """scipy's Butterworth with the two-pass -3 dB correction written out (not imubio's)."""
+    c = (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
+    return signal.butter(order, fs / np.pi * np.arctan(np.tan(np.pi * fc / fs) / c), fs=fs, output="sos")
 
+
+def test_residual_analysis_residuals_are_those_of_the_endless_odd_extension():
+    """The residual from the spectrum against the same residual computed in time: the
+    trial extended oddly about both end samples for three periods (period 2(N − 1)),
+    filtered by scipy's sosfiltfilt, the middle copy's residual. The transients of the
+    outer copies die out long before the middle (order 2 at 1 Hz and 120 Hz: the impulse
+    response decays by e^-1 in ~30 samples; one period is 5998), so rounding only."""
     rng = np.random.default_rng(8)
     fs = 120.0
     t = np.arange(3000) / fs
-    x = np.stack([np.sin(2 * np.pi * 0.7 * t + k) for k in range(4)], axis=1)
+    x = np.stack([np.sin(2 * np.pi * 0.7 * t + k) + 0.1 * k * t for k in range(4)], axis=1)
     x += 1e-3 * rng.standard_normal(x.shape)
     grid = np.arange(1.0, 30.0, 0.5)
     _, res, _ = residual_analysis(x, fs, grid)
-    c = (np.sqrt(2.0) - 1.0) ** 0.25
-    ref = [np.sqrt(np.mean((x - sosfiltfilt(butter(2, fs / np.pi * np.arctan(np.tan(np.pi * fc / fs) / c),
-                                                     fs=fs, output="sos"), x, axis=0)) ** 2))
+    n = len(x)
+    period = np.concatenate([x, 2 * x[-1] - x[-2:0:-1]])  # odd about x[-1]; then odd about x[0]:
+    drift = 2 * (x[-1] - x[0])  # each period climbs by twice the end-to-end change
+    ext = np.concatenate([period - drift, period, period + drift, x[:1] + 2 * drift])
+    mid = slice(len(period), len(period) + n)
+    ref = [np.sqrt(np.mean((x - signal.sosfiltfilt(_butter_two_pass(fs, fc), ext, axis=0)[mid]) ** 2))
            for fc in grid]
-    assert np.abs(res - ref).max() < 1e-12 * max(ref)
+    assert np.abs(res / ref - 1).max() < 1e-9
+
+
+def test_residual_analysis_close_to_the_filtered_residual_away_from_the_ends():
+    """Against rms(x − sosfiltfilt(x)) itself: the two differ only in how the ends are
+    padded. On a trial that starts and ends still (the suite's recordings do) they agree
+    to well below the 0.5 Hz grid's resolution; the chosen cut-off within 0.01 Hz."""
+    rng = np.random.default_rng(3)
+    fs = 100.0
+    t = np.arange(1500) / fs
+    clean = np.exp(-((t - 7.5) / 1.5) ** 2) * np.sin(2 * np.pi * 1.2 * t)
+    x = np.stack([clean, 0.5 * clean ** 2], axis=1) + 2e-3 * rng.standard_normal((t.size, 2))
+    grid = np.arange(1.0, 20.0 + 1e-9, 0.5)
+    _, res, fc = residual_analysis(x, fs, grid)
+    ref = np.array([np.sqrt(np.mean((x - signal.sosfiltfilt(_butter_two_pass(fs, f), x, axis=0)) ** 2))
+                    for f in grid])
+    # noise alone would differ by ~ its share in the padded ends: 2 x 9 samples of 1500
+    assert np.abs(res / ref - 1).max() < 2 * 9 / 1500
+    band = grid >= np.median(grid)
+    slope, intercept = np.polyfit(grid[band], ref[band], 1)
+    i = np.flatnonzero(ref <= intercept)[0]
+    fc_ref = grid[i - 1] + (ref[i - 1] - intercept) * 0.5 / (ref[i - 1] - ref[i])
+    assert abs(fc - fc_ref) < 0.01
+
+
+@pytest.mark.parametrize("order", [1, 2, 3, 4])
+def test_residual_stop_gain_is_scipys_frequency_response(order):
+    """(1 − G)² with G = |H|² of the designed sections, from scipy's sosfreqz."""
+    from imubio.signals import _stop_gain_squared
+
+    fs, grid = 250.0, np.array([1.0, 6.0, 40.0])
+    f = np.linspace(0.1, 124.0, 500)
+    ours = _stop_gain_squared(1.0 / np.tan(np.pi * grid / fs) * (np.sqrt(2.0) - 1.0) ** (1 / (2 * order)),
+                              np.tan(np.pi * f / fs), order)
+    for row, fc in zip(ours, grid):
+        _, h = signal.sosfreqz(_butter_two_pass(fs, fc, order), worN=f, fs=fs)
+        assert np.abs(row - (1.0 - np.abs(h) ** 2) ** 2).max() < 1e-12
+
+
+def test_residual_analysis_with_gaps_pools_the_stretches():
+    """With NaN gaps each gap-free stretch of each column counts on its own, stretches too
+    short for the filter's edge padding (9 samples at order 2) not at all: the residuals
+    equal the sums over the stretches analysed one by one."""
+    rng = np.random.default_rng(4)
+    fs = 100.0
+    t = np.arange(2000) / fs
+    x = np.stack([np.sin(2 * np.pi * 0.4 * t), np.cos(2 * np.pi * 0.9 * t)], axis=1)
+    x += 1e-3 * rng.standard_normal(x.shape)
+    x[700:720, 0] = np.nan          # column 0: stretches 0-700, 720-1500, 1505-2000
+    x[1500:1505, 0] = np.nan
+    x[1200:1230, 1] = np.nan        # column 1: 0-1200, 1230-1236 (too short), 1240-2000
+    x[1236:1240, 1] = np.nan
+    grid = np.arange(1.0, 40.0, 0.5)
+    _, res, _ = residual_analysis(x, fs, grid)
+    pieces = [x[0:700, 0], x[720:1500, 0], x[1505:, 0], x[0:1200, 1], x[1240:, 1]]
+    squares = sum(residual_analysis(p, fs, grid)[1] ** 2 * len(p) for p in pieces)
+    count = sum(len(p) for p in pieces)
+    assert np.abs(res / np.sqrt(squares / count) - 1).max() < 1e-12
+
+
+def test_residual_analysis_too_short_raises():
+    with pytest.raises(DegenerateInputError, match="samples"):
+        residual_analysis(np.ones(8), 100.0, [1.0, 2.0, 3.0, 4.0])
+    x = np.ones(100)
+    x[::5] = np.nan  # no stretch longer than 4 samples
+    with pytest.raises(DegenerateInputError, match="no gap-free stretch"):
+        residual_analysis(x, 100.0, [1.0, 2.0, 3.0, 4.0])
 
 
 def test_resample_bad_times_raise():
