@@ -466,6 +466,18 @@ def _block_covariance(a, b, R, L, fit_bias):
     return 0.5 * (cov + cov.T)
 
 
+def _kabsch_at(a, b, fit_bias):
+    """R_B_S alone (no checks, no covariance) from the pairs where both are finite: the
+    rotation of :func:`fit_rotation` on ``|a||b|``-weighted directions, ``Σ b aᵀ``'s Kabsch
+    solution, to rounding. Enough for rotating the gyro before the lag on three axes; the
+    rotation that is kept is refitted, with every check, at that lag."""
+    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    a, b = a[ok], b[ok]
+    if fit_bias:
+        a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+    return proper_rotation_svd(np.einsum("ni,nj->ij", b, a))[0]
+
+
 def align_from_motion(
     t_ref: np.ndarray,
     omega_ref_B: np.ndarray,
@@ -477,6 +489,7 @@ def align_from_motion(
     fs: float | None = None,
     fit_bias: bool = True,
     block_s: float | None = None,
+    imu_spline=None,
 ) -> MotionAlignment:
     """R_B_S, the lag and the gyro offset from angular velocities measured both ways.
 
@@ -521,6 +534,9 @@ def align_from_motion(
     block_s : float, optional
         Block length [s]. Default ``max(10 τ, 0.5 s)`` with τ the integrated
         autocorrelation time of the fit's score (see Notes).
+    imu_spline : imubio.signals.Resampler, optional
+        ``Resampler(t_imu, omega_imu_S)`` if the caller has built it (to resample the gyro
+        again afterwards): used instead of building the same splines twice.
 
     Returns
     -------
@@ -581,8 +597,11 @@ def align_from_motion(
             f"the reference covers {t_ref[0]:.3f}–{t_ref[-1]:.3f} s and the IMU "
             f"{t_imu[0]:.3f}–{t_imu[-1]:.3f} s: they hardly overlap. Put both on one clock.")
     t_c = t0 + np.arange(int(np.floor((t1 - t0) * fs + 1e-9)) + 1) / fs
-    b_c = resample(t_ref, w_ref, t_c)
-    gyro = Resampler(t_imu, w_imu)  # the splines once, evaluated at every lag tried
+    b_c = resample(t_ref, w_ref, t_c)  # on the reference's own samples when t_c is its clock
+    gyro = Resampler(t_imu, w_imu) if imu_spline is None else imu_spline  # evaluated at every lag tried
+    if gyro.t_in.shape != t_imu.shape or not np.array_equal(gyro.t_in[[0, -1]], t_imu[[0, -1]]):
+        raise DegenerateInputError(
+            "imu_spline is not of t_imu: build it as signals.Resampler(t_imu, omega_imu_S)")
 
     def imu_at(lag):
         return gyro(t_c + lag)  # NaN outside the IMU's span
@@ -608,10 +627,9 @@ def align_from_motion(
         fit = fit_rotation(ac[keep], bc[keep], weights=w[keep], warn_condition=1e6)
         return fit, a, b, ma - fit.R_B_S.T @ mb
 
-    # 3.–4. rotation, then the lag on three axes, then the rotation again
-    fit = fit_at(lag0)[0]
-    lag = (estimate_lag(b_c, a_0 @ fit.R_B_S.T, fs, max_lag_s=max_lag_s)
-           if lag_s is None else float(lag_s))
+    # 3.–4. rotation, then the lag on three axes, then the rotation (and its checks) again
+    lag = lag0 if lag_s is not None else estimate_lag(
+        b_c, a_0 @ _kabsch_at(imu_at(lag0), b_c, fit_bias).T, fs, max_lag_s=max_lag_s)
     fit, a, b, bias = fit_at(lag)
     R = fit.R_B_S
     n = a.shape[0]

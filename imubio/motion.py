@@ -323,15 +323,18 @@ def choose_cutoff(study: Study, segment: SegmentMotion) -> tuple[float, str]:
 
 
 # -------------------------------------------------------------------- alignment
-def align(study: Study, segment: SegmentMotion, imu: ImuRates) -> alignment.MotionAlignment:
+def align(study: Study, segment: SegmentMotion, imu: ImuRates,
+          gyro: signals.Resampler | None = None) -> alignment.MotionAlignment:
     """Lag, R_B_S and the gyro offset of one trial from its paired angular velocities.
 
     :func:`imubio.alignment.align_from_motion` on the optical ω_B (as given: pass the
     unfiltered :class:`SegmentMotion` to align on the signals as recorded) and the gyro's
-    ω_S, lag searched within ``filters.max_delay_s``.
+    ω_S, lag searched within ``filters.max_delay_s``. ``gyro``: the gyro's
+    ``signals.Resampler(imu.time, imu.omega_S)`` if built already (:func:`run` shares it
+    with :func:`compare`).
     """
     return alignment.align_from_motion(segment.time, segment.omega_B, imu.time, imu.omega_S,
-                                       max_lag_s=study.max_delay_s)
+                                       max_lag_s=study.max_delay_s, imu_spline=gyro)
 
 
 # ------------------------------------------------------------------- comparison
@@ -436,7 +439,7 @@ class MotionComparison:
 
 
 def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlignment,
-            cutoff_hz: float) -> MotionComparison:
+            cutoff_hz: float, gyro: signals.Resampler | None = None) -> MotionComparison:
     """The gyro against the optical ω_B at every stage (:data:`STAGES`).
 
     The gyro is put on the optical samples by cubic spline (``signals.resample``) at the
@@ -453,6 +456,8 @@ def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlig
         From :func:`align`.
     cutoff_hz : float
         The common low-pass [Hz], below half of both rates.
+    gyro : signals.Resampler, optional
+        ``signals.Resampler(imu.time, imu.omega_S)`` if built already (as :func:`align`'s).
 
     Returns
     -------
@@ -461,7 +466,7 @@ def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlig
     t, R, bias = segment.time, aligned.R_B_S, aligned.bias_S
     t_imu = t + aligned.lag_s
     w_ref = segment.omega_B
-    gyro = signals.Resampler(imu.time, imu.omega_S)
+    gyro = signals.Resampler(imu.time, imu.omega_S) if gyro is None else gyro
     shipped, at_lag = gyro(t), gyro(t_imu)
     filtered = signals.lowpass(imu.omega_S - bias, imu.fs, cutoff_hz)
     imu_B = {"as shipped": shipped, "aligned": at_lag @ R.T, "bias removed": (at_lag - bias) @ R.T,
@@ -587,14 +592,15 @@ def run(study: Study) -> MotionStudyResult:
             motion_checks.imu_plausible(rec.name, files[1], imu.f_S, imu.omega_S, study.imu.accel_units)
             motion_checks.motion_matches(rec.name, *files, seg.time, seg.omega_B, seg.fs, imu.time, imu.omega_S,
                                          study.max_delay_s)
+            gyro = signals.Resampler(imu.time, imu.omega_S)  # its splines built once for both steps
             try:
-                al = align(study, seg, imu)
+                al = align(study, seg, imu, gyro)
             except DegenerateInputError as err:
                 raise motion_checks.reword(err, rec.name, *files) from None
             fc, whence = choose_cutoff(study, seg)
             out["imu"][rec.name], out["segments"][rec.name], out["alignments"][rec.name] = imu, seg, al
             out["cutoff_hz"][rec.name] = fc
-            out["comparisons"][rec.name] = cmp = compare(seg, imu, al, fc)
+            out["comparisons"][rec.name] = cmp = compare(seg, imu, al, fc, gyro)
             if rec.pose:
                 motion_checks.quaternion_order(rec.name, rec.pose, seg.q_G_B, seg.fs, seg.omega_B,
                                                cmp.omega_imu_B["bias removed"] @ al.R_B_S, study.optical.scalar_last)

@@ -155,7 +155,7 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     same pairs and interpolated values as the loop, so the same r up to rounding
     (the grid's times differ from ``t_ref + lag`` by ~1e-15 s).
     """
-    from scipy.signal import correlate
+    from scipy.fft import irfft, next_fast_len, rfft
 
     n, step = t_ref.size, float(lags[1] - lags[0]) if lags.size > 1 else 0.0
     if n < 20 or step <= 0 or not np.allclose(np.diff(lags), step, rtol=1e-9, atol=0):
@@ -174,16 +174,19 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     a0 = np.where(va, m_ref - np.mean(m_ref[va]), 0.0)
     b0 = np.where(vb, b - np.mean(b[vb]) if vb.any() else 0.0, 0.0)
     fa, fb = va.astype(float), vb.astype(float)
-
-    def corr(x, y):  # z[k] = sum_i x[i + k] y[i]; by FFT (scipy's choice, direct, is 10x slower here)
-        return correlate(x, y, mode="valid", method="fft")
-
-    cnt = np.rint(corr(fb, fa))
+    # z[k] = sum_i x[i + k] y[i] for the six (x, y) pairs below, by FFT (a direct sum is 10x
+    # slower here): each series transformed once, the six products inverted together
+    size = next_fast_len(b.size + n - 1, real=True)
+    X = rfft(np.stack([fb, b0, b0 * b0]), size, axis=1)
+    Y = rfft(np.stack([fa, a0, a0 * a0])[:, ::-1], size, axis=1)
+    pairs = [(0, 0), (0, 1), (0, 2), (1, 0), (2, 0), (1, 1)]
+    z = irfft(np.stack([X[i] * Y[j] for i, j in pairs]), size, axis=1)[:, n - 1:b.size]
+    cnt = np.rint(z[0])
     with np.errstate(invalid="ignore", divide="ignore"):
-        sa, sb = corr(fb, a0) / cnt, corr(b0, fa) / cnt
-        var_a = corr(fb, a0 * a0) / cnt - sa * sa
-        var_b = corr(b0 * b0, fa) / cnt - sb * sb
-        r = (corr(b0, a0) / cnt - sa * sb) / np.sqrt(var_a * var_b)
+        sa, sb = z[1] / cnt, z[3] / cnt
+        var_a = z[2] / cnt - sa * sa
+        var_b = z[4] / cnt - sb * sb
+        r = (z[5] / cnt - sa * sb) / np.sqrt(var_a * var_b)
     # a constant stretch has zero variance; by FFT it comes out as rounding noise instead
     flat = (var_a <= 1e-12 * np.mean(a0[va] ** 2)) | (var_b <= 1e-12 * np.mean(b0[vb] ** 2))
     return np.where((cnt >= 20) & ~flat, r, np.nan)

@@ -330,6 +330,23 @@ def resample(t_in: ArrayLike, x: ArrayLike, t_out: ArrayLike) -> NDArray[np.floa
     return Resampler(t_in, x)(t_out)
 
 
+def _on_a_sample(t_in: NDArray, t: float, tol: float) -> bool:
+    """Whether ``t`` is within ``tol`` of one of the sorted times ``t_in``."""
+    i = int(np.searchsorted(t_in, t))
+    return min(abs(t_in[min(i, t_in.size - 1)] - t), abs(t_in[max(i - 1, 0)] - t)) <= tol
+
+
+def _nearest_sample(t_in: NDArray, te: NDArray, j: NDArray, tol: float) -> NDArray | None:
+    """Index of the sample each ``te`` falls on (within ``tol``; ``j`` its interval), or
+    None when any ``te`` falls between samples. A spline through the samples returns their
+    values there (to the rounding of its solve, ~1e-13 relative), so a signal put on its own
+    clock skips the spline."""
+    lo = np.abs(te - t_in[j]) <= tol
+    if not (lo | (np.abs(t_in[j + 1] - te) <= tol)).all():
+        return None
+    return np.where(lo, j, j + 1)
+
+
 class Resampler:
     """:func:`resample` in two steps: the splines built once, evaluated at any times.
 
@@ -338,6 +355,8 @@ class Resampler:
     and without a lag), so its splines are built once. One not-a-knot cubic spline serves
     every channel with the same missing samples (``make_interp_spline(k=3)`` with ``axis=0``:
     the spline of ``CubicSpline``, equal to it to ~1e-15 relative, built about twice as fast).
+    The splines are built at the first time asked for that is not a sample's own: a signal
+    put back on its own clock (times within the tolerance of its samples) gets its samples.
 
     Parameters
     ----------
@@ -376,22 +395,29 @@ class Resampler:
         groups: dict[bytes, list[int]] = {}
         for c in range(X.shape[1]):
             groups.setdefault(np.packbits(nanmask[:, c]).tobytes(), []).append(c)
-        self.groups = []  # (columns, missing mask, evaluator or None when < 2 samples)
-        for cols in groups.values():
-            miss = nanmask[:, cols[0]]
-            ok = ~miss
-            if ok.sum() < 2:
-                continue
-            if ok.sum() == 2:
-                t2, X2 = t_in[ok], X[ok][:, cols]
+        self.X = X
+        # (columns, missing mask); channel groups with fewer than 2 samples stay NaN
+        self.groups = [(cols, nanmask[:, cols[0]]) for cols in groups.values()
+                       if (~nanmask[:, cols[0]]).sum() >= 2]
+        self._splines: list | None = None  # built at the first time stamp that is not a sample's
 
-                def f(te, t2=t2, X2=X2):
-                    return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
-            elif ok.sum() == 3:  # not-a-knot through three points: the parabola
-                f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
-            else:  # the same not-a-knot cubic as a B-spline: built in about half the time
-                f = interpolate.make_interp_spline(t_in[ok], X[ok][:, cols], k=3, axis=0)
-            self.groups.append((cols, miss, f))
+    def _evaluators(self) -> list:
+        """One evaluator per channel group, built once, when first needed."""
+        if self._splines is None:
+            t_in, X, self._splines = self.t_in, self.X, []
+            for cols, miss in self.groups:
+                ok = ~miss
+                if ok.sum() == 2:
+                    t2, X2 = t_in[ok], X[ok][:, cols]
+
+                    def f(te, t2=t2, X2=X2):
+                        return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
+                elif ok.sum() == 3:  # not-a-knot through three points: the parabola
+                    f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
+                else:  # the same not-a-knot cubic as a B-spline: built in about half the time
+                    f = interpolate.make_interp_spline(t_in[ok], X[ok][:, cols], k=3, axis=0)
+                self._splines.append(f)
+        return self._splines
 
     def __call__(self, t_out: ArrayLike) -> NDArray[np.float64]:
         """The signal at ``t_out`` (shape (K,), any order): shape (K, ...), NaN as :func:`resample`."""
@@ -403,14 +429,18 @@ class Resampler:
         inside = (t_out >= t_in[0] - tol) & (t_out <= t_in[-1] + tol)
         te = np.clip(t_out[inside], t_in[0], t_in[-1])
         every = inside.all()
-        j = None
-        for cols, miss, f in self.groups:
-            vals = f(te)
+        j = None  # interval index of each output time, t_in[j] <= te <= t_in[j+1], when needed
+        knot = None  # every time a sample's: its values, no spline
+        if te.size and _on_a_sample(t_in, te[0], tol):  # the first is: try them all
+            j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
+            knot = _nearest_sample(t_in, te, j, tol)
+        for k, (cols, miss) in enumerate(self.groups):
+            vals = self.X[knot][:, cols] if knot is not None else self._evaluators()[k](te)
             if miss.any():  # NaN in every output interval with a missing sample at either end
-                if j is None:  # interval index of each output time: t_in[j] <= te <= t_in[j+1]
+                if j is None:
                     j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
-                    on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
-                    on_knot_next = t_in[j + 1] == te
+                on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
+                on_knot_next = t_in[j + 1] == te
                 bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
                 vals[bad] = np.nan
             if every:
@@ -420,6 +450,12 @@ class Resampler:
                 sub[:, cols] = vals
                 out[inside] = sub
         return out.reshape((t_out.size,) + self.tail)
+
+
+def _running_sums(y: NDArray, m: int) -> NDArray:
+    """Sums of every ``m`` consecutive samples of ``y``: ``z[j] = y[j] + … + y[j + m − 1]``."""
+    c = np.concatenate([[0.0], np.cumsum(y)])
+    return c[m:] - c[:-m]
 
 
 def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArray, NDArray]:
@@ -465,10 +501,15 @@ def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArr
         def corr(yy, xx):  # z[j] = sum_t xx(t) yy(t + j - maxlag), t in the window
             return signal.correlate(yy, xx, mode="valid")
 
-        cnt = np.rint(corr(myk, mw))
         sxy = corr(yk, xw)
-        sx, sxx = corr(myk, xw), corr(myk, xw * xw)
-        sy, syy = corr(yk, mw), corr(yk * yk, mw)
+        if mw.all() and myk.all():  # no gap: the other sums are the window's, or running sums of y
+            m, lags = xw.size, 2 * maxlag + 1
+            cnt, sx, sxx = np.full(lags, float(m)), np.full(lags, xw.sum()), np.full(lags, (xw * xw).sum())
+            sy, syy = _running_sums(yk, m), _running_sums(yk * yk, m)
+        else:
+            cnt = np.rint(corr(myk, mw))
+            sx, sxx = corr(myk, xw), corr(myk, xw * xw)
+            sy, syy = corr(yk, mw), corr(yk * yk, mw)
         with np.errstate(invalid="ignore", divide="ignore"):
             inv = np.where(cnt > 0, 1.0 / cnt, 0.0)
         cov += sxy - sx * sy * inv

@@ -100,6 +100,23 @@ def test_align_from_motion_uncertainty_holds_on_twin_sit_to_stand():
     assert ratio_markley > 1.6
 
 
+def test_align_from_motion_with_the_gyros_spline_given_is_the_same():
+    # the caller's Resampler stands in for the one align_from_motion builds: the same
+    # splines, so the same numbers, bit for bit; one of other samples is refused
+    from imubio.signals import Resampler
+
+    rng = np.random.default_rng(3)
+    t_ref, t_imu = np.arange(0, 20, 0.01), np.arange(0, 20, 1 / 256.0)
+    omega_B = _three_axis_motion(t_ref) + 0.01 * rng.standard_normal((t_ref.size, 3))
+    omega_S = _three_axis_motion(t_imu - 0.004) + 0.01 * rng.standard_normal((t_imu.size, 3))
+    own = align_from_motion(t_ref, omega_B, t_imu, omega_S)
+    given = align_from_motion(t_ref, omega_B, t_imu, omega_S, imu_spline=Resampler(t_imu, omega_S))
+    assert np.array_equal(own.R_B_S, given.R_B_S) and own.lag_s == given.lag_s
+    assert np.array_equal(own.covariance, given.covariance)
+    with pytest.raises(DegenerateInputError, match="imu_spline"):
+        align_from_motion(t_ref, omega_B, t_imu, omega_S, imu_spline=Resampler(t_imu[1:], omega_S[1:]))
+
+
 def test_align_from_motion_rejects_signals_that_do_not_overlap():
     t = np.arange(0, 10, 0.01)
     w = _three_axis_motion(t)
