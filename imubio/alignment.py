@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from imubio._rows import column_means, column_sums, row_cross, row_norms, rows_finite
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioWarning
 from imubio.rotations import proper_rotation_svd, skew
 
@@ -70,14 +71,14 @@ def _check_pairs(v_S, v_B, weights):
             "same shape (n, 3), one row per paired observation"
         )
     n = a.shape[0]
-    bad = ~(np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1))
+    bad = ~rows_finite(a, b)
     if bad.any():
         raise DegenerateInputError(
             f"{bad.sum()} of {n} vector pairs contain NaN or inf (rows {np.flatnonzero(bad).tolist()}); "
             "drop those poses before fitting"
         )
-    na = np.linalg.norm(a, axis=1)
-    nb = np.linalg.norm(b, axis=1)
+    na = row_norms(a)
+    nb = row_norms(b)
     zero = (na == 0) | (nb == 0)
     if zero.any():
         raise DegenerateInputError(
@@ -200,7 +201,7 @@ def fit_rotation(
             DegenerateGeometryWarning,
             stacklevel=2,
         )
-    cross = np.linalg.norm(np.cross(bh, b), axis=1)
+    cross = row_norms(row_cross(bh, b))
     residuals = np.arctan2(cross, np.einsum("ij,ij->i", bh, b))
     n = np.count_nonzero(w > 0)
     sigma2 = float(np.sum(w * residuals**2) / (2 * n - 3))
@@ -403,7 +404,7 @@ def _integrated_time(g: np.ndarray, fs: float) -> float:
     ``τ = (1 + 2 Σ_{k≥1} ρ_k) / fs`` summed over the initial positive run of ρ
     (Geyer's initial-positive-sequence cut, so noise in the tail does not add up).
     """
-    g = g - g.mean(axis=0)
+    g = g - column_means(g)
     n = g.shape[0]
     from scipy.fft import irfft, next_fast_len, rfft
 
@@ -414,14 +415,6 @@ def _integrated_time(g: np.ndarray, fs: float) -> float:
     neg = np.flatnonzero(rho[1:] <= 0)
     stop = 1 + (neg[0] if neg.size else n - 1)
     return float((1.0 + 2.0 * rho[1:stop].sum()) / fs)
-
-
-def _kabsch_pieces(a, b):
-    """Cumulative sums of a, b and b aᵀ (prefix sums with a leading zero)."""
-    za = np.vstack([np.zeros((1, 3)), np.cumsum(a, axis=0)])
-    zb = np.vstack([np.zeros((1, 3)), np.cumsum(b, axis=0)])
-    zc = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(b[:, :, None] * a[:, None, :], axis=0)])
-    return za, zb, zc
 
 
 def _kabsch_from_sums(sa, sb, sc, n, fit_bias):
@@ -443,9 +436,9 @@ def _block_covariance(a, b, R, L, fit_bias):
     n = a.shape[0]
     K = n // L
     edges = np.append(np.arange(K) * L, n)
-    c = (a - a.mean(axis=0) * fit_bias) @ R.T
-    bb = b - b.mean(axis=0) * fit_bias
-    s_k = np.add.reduceat(np.cross(c, bb - c), edges[:-1], axis=0)  # block sums of the score
+    c = (a - column_means(a) * fit_bias) @ R.T
+    bb = b - column_means(b) * fit_bias
+    s_k = np.add.reduceat(row_cross(c, bb - c), edges[:-1], axis=0)  # block sums of the score
     # the cost's Hessian uses c·b, not |c|²: noise on the two sides is independent, so
     # still samples (c and b pure noise) add no spurious information. Per block:
     # F_k = tr(P_k) I − sym(P_k) with P_k = Σ c bᵀ over the block
@@ -466,15 +459,33 @@ def _block_covariance(a, b, R, L, fit_bias):
     return 0.5 * (cov + cov.T)
 
 
+def _on_clock(t_ref, w_ref, t_c):
+    """The reference on the common time base ``t_c`` (cubic spline, NaN kept in gaps).
+
+    When ``t_c`` is the reference's own clock (every ``t_c`` within 1e-6 of a sample
+    interval of the sample it stands for, and no sample missing), the samples themselves:
+    the spline through them would return them, to the clock's rounding (a pose table
+    written to 1e-10 s is ~1e-8 of an interval off the ideal grid, ~1e-10 of the values).
+    """
+    from imubio.signals import resample
+
+    first = int(np.searchsorted(t_ref, t_c[0] - 1e-6 * (t_c[1] - t_c[0])))
+    own = t_ref[first:first + t_c.size]
+    if (own.size == t_c.size and np.abs(own - t_c).max() <= 1e-6 * (t_c[1] - t_c[0])
+            and np.isfinite(w_ref[first:first + t_c.size]).all()):
+        return w_ref[first:first + t_c.size].copy()
+    return resample(t_ref, w_ref, t_c)
+
+
 def _kabsch_at(a, b, fit_bias):
     """R_B_S alone (no checks, no covariance) from the pairs where both are finite: the
     rotation of :func:`fit_rotation` on ``|a||b|``-weighted directions, ``Σ b aᵀ``'s Kabsch
     solution, to rounding. Enough for rotating the gyro before the lag on three axes; the
     rotation that is kept is refitted, with every check, at that lag."""
-    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    ok = rows_finite(a, b)
     a, b = a[ok], b[ok]
     if fit_bias:
-        a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+        a, b = a - column_means(a), b - column_means(b)
     return proper_rotation_svd(np.einsum("ni,nj->ij", b, a))[0]
 
 
@@ -500,7 +511,8 @@ def align_from_motion(
 
     1. Common time base: a uniform grid at ``fs`` (default: the reference's rate) over the
        span both signals cover; both are resampled onto it by cubic spline
-       (:func:`imubio.signals.resample`; the reference keeps its NaN gaps).
+       (:func:`imubio.signals.resample`; the reference keeps its NaN gaps; a gap-free
+       reference whose own clock the grid is keeps its samples).
     2. Lag on ``|omega|`` (:func:`imubio.signals.estimate_lag`): the magnitude does not
        depend on the unknown rotation.
     3. Rotation by eq. 1–5 on the raw vector pairs (:func:`fit_rotation` on
@@ -586,7 +598,7 @@ def align_from_motion(
     >>> print(f"lag {al.lag_s * 1e3:.1f} ms; error {err:.2f}°, predicted {al.predicted_error_deg:.2f}°")
     lag 4.1 ms; error 0.04°, predicted 0.04°
     """
-    from imubio.signals import Resampler, estimate_lag, resample
+    from imubio.signals import Resampler, estimate_lag
 
     t_ref, w_ref = _check_series(t_ref, omega_ref_B, "reference")
     t_imu, w_imu = _check_series(t_imu, omega_imu_S, "IMU")
@@ -597,7 +609,7 @@ def align_from_motion(
             f"the reference covers {t_ref[0]:.3f}–{t_ref[-1]:.3f} s and the IMU "
             f"{t_imu[0]:.3f}–{t_imu[-1]:.3f} s: they hardly overlap. Put both on one clock.")
     t_c = t0 + np.arange(int(np.floor((t1 - t0) * fs + 1e-9)) + 1) / fs
-    b_c = resample(t_ref, w_ref, t_c)  # on the reference's own samples when t_c is its clock
+    b_c = _on_clock(t_ref, w_ref, t_c)
     gyro = Resampler(t_imu, w_imu) if imu_spline is None else imu_spline  # evaluated at every lag tried
     if gyro.t_in.shape != t_imu.shape or not np.array_equal(gyro.t_in[[0, -1]], t_imu[[0, -1]]):
         raise DegenerateInputError(
@@ -608,16 +620,16 @@ def align_from_motion(
 
     a_0 = imu_at(0.0)
     # 2. lag on |omega|
-    lag0 = (estimate_lag(np.linalg.norm(b_c, axis=1), np.linalg.norm(a_0, axis=1), fs,
+    lag0 = (estimate_lag(row_norms(b_c), row_norms(a_0), fs,
                          max_lag_s=max_lag_s) if lag_s is None else float(lag_s))
 
     def fit_at(lag):
         a = imu_at(lag)
-        ok = np.isfinite(a).all(axis=1) & np.isfinite(b_c).all(axis=1)
+        ok = rows_finite(a, b_c)
         a, b = a[ok], b_c[ok]  # boolean indexing keeps the time order
-        ma, mb = (a.mean(axis=0), b.mean(axis=0)) if fit_bias else (np.zeros(3), np.zeros(3))
+        ma, mb = (column_means(a), column_means(b)) if fit_bias else (np.zeros(3), np.zeros(3))
         ac, bc = a - ma, b - mb
-        w = np.linalg.norm(ac, axis=1) * np.linalg.norm(bc, axis=1)
+        w = row_norms(ac) * row_norms(bc)
         keep = w > 1e-12 * max(w.max(), 1e-300)
         if keep.sum() < 20:
             raise DegenerateInputError(
@@ -636,7 +648,7 @@ def align_from_motion(
     resid = (a - bias) @ R.T - b  # in B
 
     # the score series (torque of the residual) sets the block length
-    tau = _integrated_time(np.cross(b, resid), fs)
+    tau = _integrated_time(row_cross(b, resid), fs)
     L = max(int(round((max(10.0 * tau, 0.5) if block_s is None else float(block_s)) * fs)), 2)
     if n // L < 4:
         raise DegenerateInputError(
@@ -647,9 +659,8 @@ def align_from_motion(
     # (HC2: (I − H_k)^(-1/2), H_k = F^(-1/2) F_k F^(-1/2)), because the fitted residuals of a
     # block that carries much of the information are shrunk towards the fit
     cov = _block_covariance(a, b, R, L, fit_bias)
-    za, zb, zc = _kabsch_pieces(a, b)
     h = n // 2
-    halves = [_kabsch_from_sums(za[j] - za[i], zb[j] - zb[i], zc[j] - zc[i],
+    halves = [_kabsch_from_sums(column_sums(a[i:j]), column_sums(b[i:j]), np.einsum("ni,nj->ij", b[i:j], a[i:j]),
                                 np.array(float(j - i)), fit_bias) for i, j in ((0, h), (h, n))]
     split = float(np.degrees(np.linalg.norm(_rotvec(halves[0] @ halves[1].T))))
     pred = float(np.degrees(np.sqrt(np.trace(cov))))
@@ -671,7 +682,7 @@ def align_from_motion(
         R_B_S=R, lag_s=float(lag), lag_magnitude_s=float(lag0), bias_S=np.asarray(bias, float),
         covariance=cov, predicted_error_deg=pred,
         split_half_deg=split, correlation_time_s=tau, block_s=L / fs,
-        residual_rms=np.sqrt(np.mean(resid ** 2, axis=0)),
+        residual_rms=np.sqrt(column_means(resid ** 2)),
         residual_rms_norm=float(np.sqrt(np.mean(
-            (np.linalg.norm(a - bias, axis=1) - np.linalg.norm(b, axis=1)) ** 2))),
+            (row_norms(a - bias) - row_norms(b)) ** 2))),
         fs=fs, n_pairs=n, fit=fit)

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from imubio._rows import row_norms, rows_finite
 from imubio.errors import CSVError, LabelError, StudyError, TableError
 
 __all__ = ["TableLayout", "read_imu_csv", "read_imu_hdf5", "read_pose_hdf5", "read_pose_table",
@@ -445,9 +446,9 @@ def read_pose_table(path: str | os.PathLike, layout: TableLayout, quat_columns: 
 def _unit_quaternions(q: np.ndarray, where, columns: str, error=CSVError) -> np.ndarray:
     """Normalise (N, 4) quaternions; rows with a NaN all NaN; refuse norms far from 1 (``error``)."""
     q = np.array(q, dtype=np.float64)
-    missing = ~np.isfinite(q).all(axis=1)
+    missing = ~rows_finite(q)
     q[missing] = np.nan
-    norm = np.linalg.norm(q, axis=1)
+    norm = row_norms(q)
     off = ~missing & ~(np.abs(norm - 1.0) <= _QUAT_NORM_TOL)
     if off.any():
         row = int(np.flatnonzero(off)[0])

@@ -32,6 +32,7 @@ import warnings
 
 import numpy as np
 
+from imubio._rows import column_means, row_norms, row_squares, rows_finite
 from imubio.errors import DataQualityWarning, DegenerateInputError, ImubioError, StudyError
 
 #: |ω| below this [°/s] in 95 % of the samples: the segment does not turn.
@@ -55,7 +56,7 @@ def _files(pose, imu) -> str:
 
 
 def _magnitude(w: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(np.asarray(w, float), axis=1)
+    return row_norms(np.asarray(w, float))
 
 
 def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, accel_units: str,
@@ -85,14 +86,14 @@ def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, acc
     """
     where = f"trial {name!r} ({imu_file})"
     dead = [f"{kind} {axis}" for kind, x in (("accelerometer", f_S), ("gyro", omega_S))
-            for axis, span in zip("xyz", np.ptp(np.asarray(x, float), axis=0)) if span == 0]
+            for axis, column in zip("xyz", np.asarray(x, float).T) if np.ptp(column) == 0]
     if dead:
         warnings.warn(f"{where}: IMU channel(s) {', '.join(dead)} do not change at all during the "
                       "trial (a dead or unplugged channel); its ω and force are wrong. Check the "
                       "sensor and its cable, or leave the trial out", DataQualityWarning, stacklevel=2)
     if accel_units == "V":
         return
-    seen = float(np.median(np.linalg.norm(np.asarray(f_S, float), axis=1)))
+    seen = float(np.median(row_norms(np.asarray(f_S, float))))
     if 0.5 * g <= seen <= 2.0 * g:
         return
     hint = ""
@@ -307,11 +308,11 @@ def _fit_rel(a: np.ndarray, b: np.ndarray) -> float:
     """RMS residual of the best rotation (offsets removed) mapping ``a`` onto ``b``, over rms |b|."""
     from scipy.spatial.transform import Rotation
 
-    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
-    a, b = a[ok] - a[ok].mean(axis=0), b[ok] - b[ok].mean(axis=0)
+    ok = rows_finite(a, b)
+    a, b = a[ok], b[ok]
+    a, b = a - column_means(a), b - column_means(b)
     rot, _ = Rotation.align_vectors(b, a)
-    return float(np.sqrt(np.mean(np.sum((rot.apply(a) - b) ** 2, axis=1))
-                         / np.mean(np.sum(b ** 2, axis=1))))
+    return float(np.sqrt(np.mean(row_squares(rot.apply(a) - b)) / np.mean(row_squares(b))))
 
 
 def quaternion_order(name: str, pose_file, q_G_B: np.ndarray, fs_opt: float, omega_B: np.ndarray,
@@ -377,12 +378,12 @@ def alignment_sound(name: str, pose_file, imu_file, omega_B: np.ndarray, omega_S
     """
     where = f"trial {name!r} ({_files(pose_file, imu_file)})"
     b, a = np.asarray(omega_B, float), np.asarray(omega_S, float)
-    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    ok = rows_finite(a, b)
     a, b = a[ok], b[ok]
     if len(a) < 20:
         return
-    scale = float(np.sqrt(np.mean(np.sum(b ** 2, axis=1))))
-    rel = float(np.sqrt(np.mean(np.sum((a @ np.asarray(R_B_S).T - b) ** 2, axis=1)))) / scale
+    scale = float(np.sqrt(np.mean(row_squares(b))))
+    rel = float(np.sqrt(np.mean(row_squares(a @ np.asarray(R_B_S).T - b)))) / scale
     if rel > 0.2:
         best = min(_fit_rel(a * (1 - 2 * flip), b) for flip in np.eye(3))
         if best < 0.5 * rel:

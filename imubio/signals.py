@@ -330,23 +330,6 @@ def resample(t_in: ArrayLike, x: ArrayLike, t_out: ArrayLike) -> NDArray[np.floa
     return Resampler(t_in, x)(t_out)
 
 
-def _on_a_sample(t_in: NDArray, t: float, tol: float) -> bool:
-    """Whether ``t`` is within ``tol`` of one of the sorted times ``t_in``."""
-    i = int(np.searchsorted(t_in, t))
-    return min(abs(t_in[min(i, t_in.size - 1)] - t), abs(t_in[max(i - 1, 0)] - t)) <= tol
-
-
-def _nearest_sample(t_in: NDArray, te: NDArray, j: NDArray, tol: float) -> NDArray | None:
-    """Index of the sample each ``te`` falls on (within ``tol``; ``j`` its interval), or
-    None when any ``te`` falls between samples. A spline through the samples returns their
-    values there (to the rounding of its solve, ~1e-13 relative), so a signal put on its own
-    clock skips the spline."""
-    lo = np.abs(te - t_in[j]) <= tol
-    if not (lo | (np.abs(t_in[j + 1] - te) <= tol)).all():
-        return None
-    return np.where(lo, j, j + 1)
-
-
 class Resampler:
     """:func:`resample` in two steps: the splines built once, evaluated at any times.
 
@@ -355,8 +338,6 @@ class Resampler:
     and without a lag), so its splines are built once. One not-a-knot cubic spline serves
     every channel with the same missing samples (``make_interp_spline(k=3)`` with ``axis=0``:
     the spline of ``CubicSpline``, equal to it to ~1e-15 relative, built about twice as fast).
-    The splines are built at the first time asked for that is not a sample's own: a signal
-    put back on its own clock (times within the tolerance of its samples) gets its samples.
 
     Parameters
     ----------
@@ -395,29 +376,22 @@ class Resampler:
         groups: dict[bytes, list[int]] = {}
         for c in range(X.shape[1]):
             groups.setdefault(np.packbits(nanmask[:, c]).tobytes(), []).append(c)
-        self.X = X
-        # (columns, missing mask); channel groups with fewer than 2 samples stay NaN
-        self.groups = [(cols, nanmask[:, cols[0]]) for cols in groups.values()
-                       if (~nanmask[:, cols[0]]).sum() >= 2]
-        self._splines: list | None = None  # built at the first time stamp that is not a sample's
+        self.groups = []  # (columns, missing mask, evaluator or None when < 2 samples)
+        for cols in groups.values():
+            miss = nanmask[:, cols[0]]
+            ok = ~miss
+            if ok.sum() < 2:
+                continue
+            if ok.sum() == 2:
+                t2, X2 = t_in[ok], X[ok][:, cols]
 
-    def _evaluators(self) -> list:
-        """One evaluator per channel group, built once, when first needed."""
-        if self._splines is None:
-            t_in, X, self._splines = self.t_in, self.X, []
-            for cols, miss in self.groups:
-                ok = ~miss
-                if ok.sum() == 2:
-                    t2, X2 = t_in[ok], X[ok][:, cols]
-
-                    def f(te, t2=t2, X2=X2):
-                        return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
-                elif ok.sum() == 3:  # not-a-knot through three points: the parabola
-                    f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
-                else:  # the same not-a-knot cubic as a B-spline: built in about half the time
-                    f = interpolate.make_interp_spline(t_in[ok], X[ok][:, cols], k=3, axis=0)
-                self._splines.append(f)
-        return self._splines
+                def f(te, t2=t2, X2=X2):
+                    return np.stack([np.interp(te, t2, X2[:, k]) for k in range(X2.shape[1])], axis=1)
+            elif ok.sum() == 3:  # not-a-knot through three points: the parabola
+                f = interpolate.CubicSpline(t_in[ok], X[ok][:, cols], axis=0)
+            else:  # the same not-a-knot cubic as a B-spline: built in about half the time
+                f = interpolate.make_interp_spline(t_in[ok], X[ok][:, cols], k=3, axis=0)
+            self.groups.append((cols, miss, f))
 
     def __call__(self, t_out: ArrayLike) -> NDArray[np.float64]:
         """The signal at ``t_out`` (shape (K,), any order): shape (K, ...), NaN as :func:`resample`."""
@@ -429,18 +403,14 @@ class Resampler:
         inside = (t_out >= t_in[0] - tol) & (t_out <= t_in[-1] + tol)
         te = np.clip(t_out[inside], t_in[0], t_in[-1])
         every = inside.all()
-        j = None  # interval index of each output time, t_in[j] <= te <= t_in[j+1], when needed
-        knot = None  # every time a sample's: its values, no spline
-        if te.size and _on_a_sample(t_in, te[0], tol):  # the first is: try them all
-            j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
-            knot = _nearest_sample(t_in, te, j, tol)
-        for k, (cols, miss) in enumerate(self.groups):
-            vals = self.X[knot][:, cols] if knot is not None else self._evaluators()[k](te)
+        j = None
+        for cols, miss, f in self.groups:
+            vals = f(te)
             if miss.any():  # NaN in every output interval with a missing sample at either end
-                if j is None:
+                if j is None:  # interval index of each output time: t_in[j] <= te <= t_in[j+1]
                     j = np.clip(np.searchsorted(t_in, te, side="right") - 1, 0, t_in.size - 2)
-                on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
-                on_knot_next = t_in[j + 1] == te
+                    on_knot = t_in[j] == te  # exactly on a knot: only that sample matters
+                    on_knot_next = t_in[j + 1] == te
                 bad = np.where(on_knot, miss[j], np.where(on_knot_next, miss[j + 1], miss[j] | miss[j + 1]))
                 vals[bad] = np.nan
             if every:
@@ -456,6 +426,13 @@ def _running_sums(y: NDArray, m: int) -> NDArray:
     """Sums of every ``m`` consecutive samples of ``y``: ``z[j] = y[j] + … + y[j + m − 1]``."""
     c = np.concatenate([[0.0], np.cumsum(y)])
     return c[m:] - c[:-m]
+
+
+def _finite_means(X: NDArray, finite: NDArray) -> NDArray:
+    """Mean of each column's finite samples (NaN for a column without any), column by column
+    (numpy's ``nanmean(axis=0)`` of an (N, 3) array is ~100x slower: see ``imubio._rows``)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.array([X[finite[:, j], j].sum() / finite[:, j].sum() for j in range(X.shape[1])])
 
 
 def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArray, NDArray]:
@@ -484,12 +461,10 @@ def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArr
     my = np.isfinite(Y)
     if not mx.any() or not my.any():
         raise DegenerateInputError("x or y has no finite samples; cannot estimate a lag.")
-    # remove a rough offset first (numerical conditioning of the sums below)
+    # remove a rough offset first (numerical conditioning of the sums below); missing -> 0
     with np.errstate(invalid="ignore"):
-        X = np.where(mx, X - np.nanmean(np.where(mx, X, np.nan), axis=0), 0.0)
-        Y = np.where(my, Y - np.nanmean(np.where(my, Y, np.nan), axis=0), 0.0)
-    X = np.nan_to_num(X)
-    Y = np.nan_to_num(Y)
+        X = np.where(mx, X - _finite_means(X, mx), 0.0)
+        Y = np.where(my, Y - _finite_means(Y, my), 0.0)
     w = slice(maxlag, n - maxlag)
     cov = np.zeros(2 * maxlag + 1)
     vx = np.zeros(2 * maxlag + 1)

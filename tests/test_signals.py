@@ -368,23 +368,3 @@ def test_lowpass_runs_matches_lowpass_on_each_stretch():
     assert np.isnan(y[150:170, 0]).all() and np.isnan(y[395:, 1]).all()
     assert np.isnan(y[203:208, 1]).all()
     np.testing.assert_allclose(y[210:395, 1], signals.lowpass(x[210:395, 1], fs, 6.0), atol=1e-12)
-
-
-def test_resampler_on_its_own_samples_skips_the_spline_and_keeps_the_gaps():
-    """Times on the samples (within the 1e-9-interval tolerance) take the samples' values:
-    the spline's own values there to the rounding of its banded solve (6e-14 seen on these
-    unit-sized values), NaN exactly where the spline path puts it."""
-    from scipy.interpolate import CubicSpline
-
-    from imubio.signals import Resampler
-
-    rng = np.random.default_rng(2)
-    t_in = np.arange(400) / 100.0
-    x = np.stack([np.sin(3 * t_in), np.cos(2 * t_in)], axis=1) + 0.01 * rng.standard_normal((400, 2))
-    x[150:153, 1] = np.nan
-    t_out = t_in[5:-5] + 1e-3 * 1e-9 / 100.0  # on the samples, to less than the tolerance
-    on = Resampler(t_in, x)(t_out)
-    off = Resampler(t_in, x)(np.append(t_out, 0.0555))[:-1]  # one time between samples: the splines
-    assert np.array_equal(np.isnan(on), np.isnan(off))
-    assert np.nanmax(np.abs(on - off)) < 1e-12
-    assert np.abs(on[:, 0] - CubicSpline(t_in, x[:, 0])(t_out)).max() < 1e-12
