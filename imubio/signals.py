@@ -707,7 +707,7 @@ def residual_analysis(
     cut-off is the power the filter removes, ``Σ (1 − G(f))² |X(f)|²``, over the sine
     series of each stretch extended oddly about its end samples (one transform for the
     whole grid). That is :func:`lowpass`'s residual but for its edge padding: on the
-    suite's data the residuals agree to 1e-5–7e-3 relative and the chosen cut-off to
+    suite's data the residuals agree to 1e-6–7e-3 relative and the chosen cut-off to
     0.01 Hz (``tests/test_signals.py`` checks it against the filtered residual on the
     twin, the shipped real recordings and the motion benchmark's windows).
 
