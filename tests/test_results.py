@@ -60,8 +60,11 @@ def test_results_calibration_equals_the_result(result, doc):
 def test_results_truth_errors_against_the_twins_truth(result, doc):
     truth = load_study().truth()
     err_ms = abs(doc["delay_gyro_s"] - truth["delay_gyro_s"]) * 1e3
-    # both delays are written at 6 digits: 6.05 ms to 1e-6 ms each
-    assert doc["truth_errors"]["delay_error_ms"] == pytest.approx(err_ms, abs=2e-6)
+    # the error comes from the unrounded delay; the delay is written at 6 significant digits
+    # (7.62346 ms: to 1e-5 ms, off by up to half of that), the error too (to 1e-7 ms), the
+    # truth at 12
+    unit_ms = 10.0 ** (np.floor(np.log10(doc["delay_gyro_s"])) + 1 - reproducibility.DIGITS) * 1e3
+    assert doc["truth_errors"]["delay_error_ms"] == pytest.approx(err_ms, abs=0.5 * unit_ms + 1e-7)
     assert doc["truth_errors"]["R_B_S_error_deg"] < doc["goals"]["R_B_S_error_deg"]
 
 
