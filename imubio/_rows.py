@@ -51,3 +51,13 @@ def row_cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
                      a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
                      a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def select_rows(x: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``x[keep]`` for a boolean ``keep`` of shape (N,): the same rows in the same order. A
+    view when they are one run (the usual case: every row but a few at the ends), which
+    boolean indexing of an (N, 3) array copies at ~50x the cost."""
+    idx = np.flatnonzero(keep)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        return x[idx[0]:idx[-1] + 1]
+    return np.compress(keep, x, axis=0)

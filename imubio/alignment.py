@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imubio._rows import column_means, column_sums, row_cross, row_norms, rows_finite
+from imubio._rows import column_means, column_sums, row_cross, row_norms, rows_finite, select_rows
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioWarning
 from imubio.rotations import proper_rotation_svd, skew
 
@@ -483,7 +483,7 @@ def _kabsch_at(a, b, fit_bias):
     solution, to rounding. Enough for rotating the gyro before the lag on three axes; the
     rotation that is kept is refitted, with every check, at that lag."""
     ok = rows_finite(a, b)
-    a, b = a[ok], b[ok]
+    a, b = select_rows(a, ok), select_rows(b, ok)
     if fit_bias:
         a, b = a - column_means(a), b - column_means(b)
     return proper_rotation_svd(np.einsum("ni,nj->ij", b, a))[0]
@@ -626,7 +626,7 @@ def align_from_motion(
     def fit_at(lag):
         a = imu_at(lag)
         ok = rows_finite(a, b_c)
-        a, b = a[ok], b_c[ok]  # boolean indexing keeps the time order
+        a, b = select_rows(a, ok), select_rows(b_c, ok)  # in time order
         ma, mb = (column_means(a), column_means(b)) if fit_bias else (np.zeros(3), np.zeros(3))
         ac, bc = a - ma, b - mb
         w = row_norms(ac) * row_norms(bc)
@@ -636,7 +636,7 @@ def align_from_motion(
                 f"only {int(keep.sum())} sample pairs with motion; the rotation needs a recording "
                 "in which the segment turns")
         # |a||b|-weighted directions: eq. 1-5's C becomes Σ b aᵀ, the Kabsch solution
-        fit = fit_rotation(ac[keep], bc[keep], weights=w[keep], warn_condition=1e6)
+        fit = fit_rotation(select_rows(ac, keep), select_rows(bc, keep), weights=w[keep], warn_condition=1e6)
         return fit, a, b, ma - fit.R_B_S.T @ mb
 
     # 3.–4. rotation, then the lag on three axes, then the rotation (and its checks) again

@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from imubio._rows import column_means, row_norms, row_squares, rows_finite
+from imubio._rows import column_means, row_norms, row_squares, rows_finite, select_rows
 from imubio.errors import DataQualityWarning, DegenerateInputError, ImubioError, StudyError
 
 #: |ω| below this [°/s] in 95 % of the samples: the segment does not turn.
@@ -309,7 +309,7 @@ def _fit_rel(a: np.ndarray, b: np.ndarray) -> float:
     from scipy.spatial.transform import Rotation
 
     ok = rows_finite(a, b)
-    a, b = a[ok], b[ok]
+    a, b = select_rows(a, ok), select_rows(b, ok)
     a, b = a - column_means(a), b - column_means(b)
     rot, _ = Rotation.align_vectors(b, a)
     return float(np.sqrt(np.mean(row_squares(rot.apply(a) - b)) / np.mean(row_squares(b))))
@@ -379,7 +379,7 @@ def alignment_sound(name: str, pose_file, imu_file, omega_B: np.ndarray, omega_S
     where = f"trial {name!r} ({_files(pose_file, imu_file)})"
     b, a = np.asarray(omega_B, float), np.asarray(omega_S, float)
     ok = rows_finite(a, b)
-    a, b = a[ok], b[ok]
+    a, b = select_rows(a, ok), select_rows(b, ok)
     if len(a) < 20:
         return
     scale = float(np.sqrt(np.mean(row_squares(b))))

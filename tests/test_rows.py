@@ -25,3 +25,11 @@ def test_column_sums_are_numpys_to_rounding():
     tol = 8571 * np.finfo(float).eps * np.abs(x).sum(axis=0)
     assert (np.abs(_rows.column_sums(x) - x.sum(axis=0)) <= tol).all()
     assert (np.abs(_rows.column_means(x) - x.mean(axis=0)) <= tol / 8571).all()
+
+
+def test_select_rows_is_boolean_indexing():
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal((200, 3))
+    for keep in (np.ones(200, bool), np.arange(200) > 3, (np.arange(200) > 3) & (np.arange(200) < 190),
+                 rng.random(200) > 0.3, np.zeros(200, bool)):
+        assert np.array_equal(_rows.select_rows(x, keep), x[keep])
