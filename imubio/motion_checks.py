@@ -32,6 +32,7 @@ import warnings
 
 import numpy as np
 
+from imubio._rows import column_means, row_norms, row_squares, rows_finite, select_rows
 from imubio.errors import DataQualityWarning, DegenerateInputError, ImubioError, StudyError
 from imubio.units import LOCAL_GRAVITY, STANDARD_GRAVITY
 
@@ -56,7 +57,7 @@ def _files(pose, imu) -> str:
 
 
 def _magnitude(w: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(np.asarray(w, float), axis=1)
+    return row_norms(np.asarray(w, float))
 
 
 def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, accel_units: str,
@@ -86,14 +87,14 @@ def imu_plausible(name: str, imu_file, f_S: np.ndarray, omega_S: np.ndarray, acc
     """
     where = f"trial {name!r} ({imu_file})"
     dead = [f"{kind} {axis}" for kind, x in (("accelerometer", f_S), ("gyro", omega_S))
-            for axis, span in zip("xyz", np.ptp(np.asarray(x, float), axis=0), strict=True) if span == 0]
+            for axis, column in zip("xyz", np.asarray(x, float).T, strict=True) if np.ptp(column) == 0]
     if dead:
         warnings.warn(f"{where}: IMU channel(s) {', '.join(dead)} do not change at all during the "
                       "trial (a dead or unplugged channel); its ω and force are wrong. Check the "
                       "sensor and its cable, or leave the trial out", DataQualityWarning, stacklevel=2)
     if accel_units == "V":
         return
-    seen = float(np.median(np.linalg.norm(np.asarray(f_S, float), axis=1)))
+    seen = float(np.median(row_norms(np.asarray(f_S, float))))
     if 0.5 * g <= seen <= 2.0 * g:
         return
     hint = ""
@@ -156,7 +157,7 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     same pairs and interpolated values as the loop, so the same r up to rounding
     (the grid's times differ from ``t_ref + lag`` by ~1e-15 s).
     """
-    from scipy.signal import correlate
+    from scipy.fft import irfft, next_fast_len, rfft
 
     n, step = t_ref.size, float(lags[1] - lags[0]) if lags.size > 1 else 0.0
     if n < 20 or step <= 0 or not np.allclose(np.diff(lags), step, rtol=1e-9, atol=0):
@@ -175,16 +176,19 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     a0 = np.where(va, m_ref - np.mean(m_ref[va]), 0.0)
     b0 = np.where(vb, b - np.mean(b[vb]) if vb.any() else 0.0, 0.0)
     fa, fb = va.astype(float), vb.astype(float)
-
-    def corr(x, y):  # z[k] = sum_i x[i + k] y[i]; by FFT (scipy's choice, direct, is 10x slower here)
-        return correlate(x, y, mode="valid", method="fft")
-
-    cnt = np.rint(corr(fb, fa))
+    # z[k] = sum_i x[i + k] y[i] for the six (x, y) pairs below, by FFT (a direct sum is 10x
+    # slower here): each series transformed once, the six products inverted together
+    size = next_fast_len(b.size + n - 1, real=True)
+    X = rfft(np.stack([fb, b0, b0 * b0]), size, axis=1)
+    Y = rfft(np.stack([fa, a0, a0 * a0])[:, ::-1], size, axis=1)
+    pairs = [(0, 0), (0, 1), (0, 2), (1, 0), (2, 0), (1, 1)]
+    z = irfft(np.stack([X[i] * Y[j] for i, j in pairs]), size, axis=1)[:, n - 1:b.size]
+    cnt = np.rint(z[0])
     with np.errstate(invalid="ignore", divide="ignore"):
-        sa, sb = corr(fb, a0) / cnt, corr(b0, fa) / cnt
-        var_a = corr(fb, a0 * a0) / cnt - sa * sa
-        var_b = corr(b0 * b0, fa) / cnt - sb * sb
-        r = (corr(b0, a0) / cnt - sa * sb) / np.sqrt(var_a * var_b)
+        sa, sb = z[1] / cnt, z[3] / cnt
+        var_a = z[2] / cnt - sa * sa
+        var_b = z[4] / cnt - sb * sb
+        r = (z[5] / cnt - sa * sb) / np.sqrt(var_a * var_b)
     # a constant stretch has zero variance; by FFT it comes out as rounding noise instead
     flat = (var_a <= 1e-12 * np.mean(a0[va] ** 2)) | (var_b <= 1e-12 * np.mean(b0[vb] ** 2))
     return np.where((cnt >= 20) & ~flat, r, np.nan)
@@ -305,11 +309,11 @@ def _fit_rel(a: np.ndarray, b: np.ndarray) -> float:
     """RMS residual of the best rotation (offsets removed) mapping ``a`` onto ``b``, over rms |b|."""
     from scipy.spatial.transform import Rotation
 
-    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
-    a, b = a[ok] - a[ok].mean(axis=0), b[ok] - b[ok].mean(axis=0)
+    ok = rows_finite(a, b)
+    a, b = select_rows(a, ok), select_rows(b, ok)
+    a, b = a - column_means(a), b - column_means(b)
     rot, _ = Rotation.align_vectors(b, a)
-    return float(np.sqrt(np.mean(np.sum((rot.apply(a) - b) ** 2, axis=1))
-                         / np.mean(np.sum(b ** 2, axis=1))))
+    return float(np.sqrt(np.mean(row_squares(rot.apply(a) - b)) / np.mean(row_squares(b))))
 
 
 def quaternion_order(name: str, pose_file, q_G_B: np.ndarray, fs_opt: float, omega_B: np.ndarray,
@@ -375,12 +379,12 @@ def alignment_sound(name: str, pose_file, imu_file, omega_B: np.ndarray, omega_S
     """
     where = f"trial {name!r} ({_files(pose_file, imu_file)})"
     b, a = np.asarray(omega_B, float), np.asarray(omega_S, float)
-    ok = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
-    a, b = a[ok], b[ok]
+    ok = rows_finite(a, b)
+    a, b = select_rows(a, ok), select_rows(b, ok)
     if len(a) < 20:
         return
-    scale = float(np.sqrt(np.mean(np.sum(b ** 2, axis=1))))
-    rel = float(np.sqrt(np.mean(np.sum((a @ np.asarray(R_B_S).T - b) ** 2, axis=1)))) / scale
+    scale = float(np.sqrt(np.mean(row_squares(b))))
+    rel = float(np.sqrt(np.mean(row_squares(a @ np.asarray(R_B_S).T - b)))) / scale
     if rel > 0.2:
         best = min(_fit_rel(a * (1 - 2 * flip), b) for flip in np.eye(3))
         if best < 0.5 * rel:
