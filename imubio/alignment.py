@@ -42,14 +42,19 @@ class RotationFit:
         Estimated direction noise (per tangent axis) of a vector pair of unit
         weight, ``sqrt(Σ w_i θ_i² / (2n − 3))`` [rad].
     predicted_error_deg : float
-        ``sqrt(trace(covariance))`` in degrees: the expected (rms) total angle
-        of ``R_est⁻¹ R_true``.
+        ``sqrt(trace(covariance))`` in degrees: the rms total angle of
+        ``R_est⁻¹ R_true`` (not a per-axis σ: for an isotropic error that is
+        ``√3 σ``, and the angle, Maxwell-distributed, stays below it with
+        probability 0.61; 0.68 when one axis dominates).
     condition : float
         Ratio of the largest to the smallest eigenvalue of the geometry
         (information) matrix ``Σ w_i (I − b_i b_iᵀ)``; 1–2 for well-spread
         directions, → ∞ as the directions become parallel.
     weights : ndarray, shape (n,)
         The weights used (normalised to mean 1).
+    common_covariance : ndarray, shape (3, 3), optional
+        The part of ``covariance`` from an error shared by every ``v_S`` (the
+        ``map_covariance_S`` given to the fit) [rad²]; ``None`` without one.
     """
 
     R_B_S: np.ndarray
@@ -59,6 +64,7 @@ class RotationFit:
     predicted_error_deg: float
     condition: float
     weights: np.ndarray
+    common_covariance: np.ndarray | None = None
 
 
 def _check_pairs(v_S, v_B, weights):
@@ -105,6 +111,7 @@ def fit_rotation(
     weights: np.ndarray | None = None,
     *,
     warn_condition: float = 100.0,
+    map_covariance_S: np.ndarray | None = None,
 ) -> RotationFit:
     """Least-squares rotation between paired directions (paper eq. 1–5).
 
@@ -135,6 +142,12 @@ def fit_rotation(
         Warn with :class:`DegenerateGeometryWarning` when
         :attr:`RotationFit.condition` exceeds this (100 ≈ all directions
         within ~11° of each other).
+    map_covariance_S : array_like, shape (9, 9), optional
+        Covariance of the row-major ``vec(Δ)`` of an error common to every
+        ``v_S``, ``v_S = (I + Δ) v_S,true`` (e.g. the accelerometer
+        calibration's, :attr:`imubio.characterisation.AccelCalibration.map_covariance`).
+        No pose's residual shows it; it is propagated into ``covariance``
+        (see Notes).
 
     Returns
     -------
@@ -163,6 +176,14 @@ def fit_rotation(
     ``P = σ² (Σ w_i (I − b_i b_iᵀ))⁻¹``. σ² is estimated from the residuals
     with 2n − 3 degrees of freedom (two tangent components per pair, three
     rotation parameters); with n = 2 it rests on a single degree of freedom.
+
+    An error Δ common to every ``v_S`` moves every ``a_i`` alike and leaves little
+    in the residuals, so it is added to P by linear propagation: the fit's
+    response to ``R δa_i = R Δ a_i`` is ``δθ = −F⁻¹ Σ w_i J_iᵀ (I − c_i c_iᵀ) R Δ a_i``
+    (``c_i = R a_i``, ``J_i = −[c_i]×``), so ``P += G C Gᵀ`` with G (3, 9) that map
+    of vec(Δ) and C ``map_covariance_S`` (:attr:`RotationFit.common_covariance`). The
+    part of Δ that bends the directions apart (not a rotation) also shows in the
+    residuals and so in σ²: it is counted twice, which errs on the wide side.
 
     Examples
     --------
@@ -205,6 +226,10 @@ def fit_rotation(
     n = np.count_nonzero(w > 0)
     sigma2 = float(np.sum(w * residuals**2) / (2 * n - 3))
     P = sigma2 * np.linalg.inv(F)
+    common = None
+    if map_covariance_S is not None:
+        common = _common_covariance(a, R, -skew(bh), w, map_covariance_S)
+        P = P + common
     P = 0.5 * (P + P.T)
     return RotationFit(
         R_B_S=R,
@@ -214,7 +239,27 @@ def fit_rotation(
         predicted_error_deg=float(np.degrees(np.sqrt(np.trace(P)))),
         condition=condition,
         weights=w,
+        common_covariance=common,
     )
+
+
+def _common_covariance(a, R, J, w, map_covariance_S) -> np.ndarray:
+    """Covariance (3, 3) of δθ from an error Δ shared by every direction ``a_i → (I + Δ) a_i``.
+
+    ``J`` (n, 3, p): the fit's residual ``R a_i − b_i`` differentiated by its p parameters,
+    δθ first; the least-squares response to ``R Δ a_i`` is linear in vec(Δ).
+    """
+    C = np.asarray(map_covariance_S, dtype=float)
+    if C.shape != (9, 9) or not np.isfinite(C).all():
+        raise DegenerateInputError(
+            f"map_covariance_S has shape {C.shape}; expected a finite (9, 9) covariance of the "
+            "row-major vec(Δ) of the error shared by every v_S (v_S = (I + Δ) v_S,true)")
+    c = a @ R.T
+    P = np.eye(3) - np.einsum("ni,nj->nij", c, c)
+    info = np.einsum("n,nki,nkl,nlj->ij", w, J, P, J)
+    D = np.einsum("pk,nm->npkm", R, a).reshape(a.shape[0], 3, 9)  # ∂(R Δ a_i)/∂vec(Δ)
+    G = -np.linalg.solve(info, np.einsum("n,nki,nkl,nlj->ij", w, J, P, D))[:3]
+    return G @ C @ G.T
 
 
 
@@ -226,6 +271,7 @@ def fit_rotation_and_vertical(
     max_iter: int = 500,
     tol: float = 1e-12,
     up_start: np.ndarray | None = None,
+    map_covariance_S: np.ndarray | None = None,
 ) -> tuple[RotationFit, np.ndarray]:
     """Eq. 1–5 with the lab's true vertical estimated too (an extension of the paper).
 
@@ -251,6 +297,9 @@ def fit_rotation_and_vertical(
         Iteration limit, and the change of ``up_G`` below which it stops.
     up_start : array_like, shape (3,), optional
         The lab's nominal up axis in G to start from (default G's z axis).
+    map_covariance_S : array_like, shape (9, 9), optional
+        As :func:`fit_rotation`: an error common to every ``v_S``, propagated
+        through the joint problem (R and the vertical).
 
     Returns
     -------
@@ -312,10 +361,15 @@ def fit_rotation_and_vertical(
     info = np.einsum("n,nki,nkl,nlj->ij", fit.weights, J, P, J)
     sigma2 = float(np.sum(fit.weights * fit.residuals ** 2) / max(2 * n - 5, 1))
     covariance = sigma2 * np.linalg.inv(info)[:3, :3]
+    common = None
+    if map_covariance_S is not None:
+        common = _common_covariance(a, fit.R_B_S, J, fit.weights, map_covariance_S)
+        covariance = covariance + common
+    covariance = 0.5 * (covariance + covariance.T)
     fit = RotationFit(R_B_S=fit.R_B_S, residuals=fit.residuals, covariance=covariance,
                       sigma=float(np.sqrt(sigma2)),
                       predicted_error_deg=float(np.degrees(np.sqrt(np.trace(covariance)))),
-                      condition=fit.condition, weights=fit.weights)
+                      condition=fit.condition, weights=fit.weights, common_covariance=common)
     return fit, up
 
 

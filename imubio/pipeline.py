@@ -73,6 +73,8 @@ class SegmentCalibration:
     up_G : ndarray, shape (3,) — the true up direction in the lab frame G (unit)
     lab_vertical : str — how up_G was found: ``"estimate"`` (fitted with R_B_S) or ``"given"``
     R_G_B : ndarray, shape (P, 3, 3) — thigh orientation per pose, from the markers
+    map_covariance_S : ndarray, shape (9, 9) or None — the characterisation's error common to
+        every ``f_S`` (``AccelCalibration.map_covariance``), carried into every fit's covariance
     """
 
     fit: alignment.RotationFit
@@ -85,6 +87,7 @@ class SegmentCalibration:
     up_G: np.ndarray
     lab_vertical: str
     R_G_B: np.ndarray
+    map_covariance_S: np.ndarray | None = None
 
     @property
     def R_B_S(self) -> np.ndarray:
@@ -231,11 +234,14 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
     if mode == "auto":
         mode = "estimate" if len(use) >= AUTO_VERTICAL_MIN_POSES else "given"
     R_G_B = np.array([frames[i][0] for i in use])
+    # the characterisation's tilt error is the same in every pose: no residual shows it
+    common = sensor_cal.accel.map_covariance
     if mode == "estimate":
-        fit, up_G = alignment.fit_rotation_and_vertical(f_S[use], R_G_B, up_start=study.lab_up)
+        fit, up_G = alignment.fit_rotation_and_vertical(f_S[use], R_G_B, up_start=study.lab_up,
+                                                        map_covariance_S=common)
         up_B = np.einsum("nji,j->ni", np.array([f[0] for f in frames]), up_G)  # R_G_Bᵀ up_G
     elif mode == "given":
-        fit, up_G = alignment.fit_rotation(f_S[use], up_B[use]), study.lab_up
+        fit, up_G = alignment.fit_rotation(f_S[use], up_B[use], map_covariance_S=common), study.lab_up
     else:
         raise StudyError(f"lab_vertical is {mode!r}; use 'auto', 'estimate' or 'given'")
     names = [study.poses[i].name for i in use]
@@ -263,8 +269,8 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
             mean_i = np.nanmean(clusters[i], axis=0)
         cf = markers.fit_cluster(mean_i[None], reference_M)
         R_G_M, p_G_M = cf.R_G_M[0], cf.p_G_M[0]
-        R_G_B, com_G = frames[i]
-        R_M_B.append(R_G_M.T @ R_G_B)
+        R_G_B_i, com_G = frames[i]
+        R_M_B.append(R_G_M.T @ R_G_B_i)
         p_M_com.append(R_G_M.T @ (com_G - p_G_M))
     R_M_B = Rotation.from_matrix(np.array(R_M_B)).mean().as_matrix()
     table = pd.DataFrame({
@@ -274,7 +280,7 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
         "residual [deg]": np.degrees(fit.residuals),
     }).set_index("pose")
     return SegmentCalibration(fit, table, reference_M, R_M_B, np.mean(p_M_com, axis=0),
-                              f_S[use], up_B[use], up_G, mode, R_G_B)
+                              f_S[use], up_B[use], up_G, mode, R_G_B, common)
 
 
 def pose_subsets(segment_cal: SegmentCalibration, error_of=None) -> pd.DataFrame:
@@ -303,7 +309,8 @@ def pose_subsets(segment_cal: SegmentCalibration, error_of=None) -> pd.DataFrame
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 try:
-                    sub = alignment.fit_rotation(segment_cal.f_S[idx], segment_cal.up_B[idx])
+                    sub = alignment.fit_rotation(segment_cal.f_S[idx], segment_cal.up_B[idx],
+                                                 map_covariance_S=segment_cal.map_covariance_S)
                 except DegenerateInputError:
                     sub = None
             if sub is None:

@@ -212,3 +212,80 @@ def test_fit_rotation_and_vertical_needs_three_poses():
     v_S, R_G_B, _, _ = _tilted_poses(rng, 2, 0.2, 1e-3)
     with pytest.raises(DegenerateInputError, match="at least 3"):
         fit_rotation_and_vertical(v_S, R_G_B)
+
+
+# --------------------------------------------------------------------------------------
+# an error common to every v_S (map_covariance_S)
+# --------------------------------------------------------------------------------------
+def _common_error_draws(vertical: bool, noise: float, n_draws: int):
+    """Fit five poses whose v_S share one linear error Δ ~ N(0, C) (plus independent direction
+    noise): the errors δθ (R_true = exp([δθ]×) R_est) and each fit's covariance."""
+    rng = np.random.default_rng(120 + vertical)
+    R_true = Rotation.random(random_state=rng).as_matrix()
+    R_G_B = Rotation.random(5, random_state=rng).as_matrix()
+    up_G = Rotation.from_euler("x", 0.3, degrees=True).apply([0, 0, 1.0])
+    up_B = np.einsum("nji,j->ni", R_G_B, up_G)
+    A = rng.normal(size=(9, 9)) * 1e-3
+    C = A @ A.T / 9                                    # Δ entries of ~1e-3 (0.06°), correlated
+    errors, covs = [], []
+    for _ in range(n_draws):
+        delta = (np.linalg.cholesky(C) @ rng.normal(size=9)).reshape(3, 3)
+        v_S = up_B @ R_true @ (np.eye(3) + delta).T  # (I + Δ) R_trueᵀ up_B
+        v_S = _unit_rows(v_S) + noise * rng.normal(size=(5, 3))
+        if vertical:
+            fit, _ = fit_rotation_and_vertical(v_S, R_G_B, map_covariance_S=C)
+        else:
+            fit = fit_rotation(v_S, up_B, map_covariance_S=C)
+        errors.append(Rotation.from_matrix(R_true @ fit.R_B_S.T).as_rotvec())
+        covs.append(fit.covariance)
+    return np.array(errors), np.array(covs), C
+
+
+@pytest.mark.parametrize("vertical,n_draws", [(False, 400), (True, 100)])
+@pytest.mark.parametrize("noise", [0.0, 1e-3])
+def test_common_error_is_carried_into_the_covariance(vertical, n_draws, noise):
+    # The fit's covariance, residual part plus common part, must describe the scatter of its
+    # errors: the Mahalanobis d² = δθᵀ P⁻¹ δθ averages 3 (χ²₃) when it does. The part of Δ that
+    # bends the directions also shows in the residuals, so it is counted twice and d² comes out
+    # a little below 3 (2.3–3.0 seen; lowest with noise = 0, where the residuals hold Δ alone).
+    # Noise of 1e-3 rad with σ² estimated on 2n − 3 = 7 (2n − 5 = 5) degrees of freedom could
+    # raise the mean to 3·ν/(ν − 2): 4.2 (5.0). d²'s mean over N draws has sd ≈ √(6/N): 0.12
+    # (400) and 0.25 (100, the vertical's fit is slow). Bounds 1.5 and 5.3; without the common
+    # term the noisy fits give 13.4 (6.5 with the vertical), the noise-free ones ∞.
+    errors, covs, C = _common_error_draws(vertical, noise, n_draws)
+    d2 = np.einsum("ni,nij,nj->n", errors, np.linalg.inv(covs), errors)
+    assert 1.5 < d2.mean() < 5.3
+
+
+def test_common_error_covariance_is_the_fits_response():
+    # The propagated covariance against an independent reference: the fit's response to each
+    # entry of Δ by central differences (refitting), G, gives G C Gᵀ. The propagation uses the
+    # Gauss–Newton Hessian, which differs from the refit's by terms of the residuals' size
+    # (1e-3 rad here): within 3e-3 of the largest entry (4e-4 seen).
+    rng = np.random.default_rng(130)
+    R_true = Rotation.random(random_state=rng).as_matrix()
+    R_G_B = Rotation.random(5, random_state=rng).as_matrix()
+    up_B = R_G_B[:, 2, :]                               # R_G_Bᵀ ẑ per pose
+    v_S = up_B @ R_true + 1e-3 * rng.normal(size=(5, 3))
+    A = rng.normal(size=(9, 9)) * 1e-3
+    C = A @ A.T
+    for fit_of in (lambda v, **k: fit_rotation(v, up_B, **k),
+                   lambda v, **k: fit_rotation_and_vertical(v, R_G_B, **k)[0]):
+        R0 = fit_of(v_S).R_B_S
+        h = 1e-6
+        G = np.empty((3, 9))
+        for k in range(9):
+            dD = np.zeros(9)
+            dD[k] = h
+            plus = fit_of(v_S @ (np.eye(3) + dD.reshape(3, 3)).T).R_B_S
+            minus = fit_of(v_S @ (np.eye(3) - dD.reshape(3, 3)).T).R_B_S
+            G[:, k] = (Rotation.from_matrix(plus @ R0.T).as_rotvec()
+                       - Rotation.from_matrix(minus @ R0.T).as_rotvec()) / (2 * h)
+        common = fit_of(v_S, map_covariance_S=C).common_covariance
+        np.testing.assert_allclose(common, G @ C @ G.T, rtol=0, atol=3e-3 * np.abs(common).max())
+
+
+def test_map_covariance_of_the_wrong_shape_is_refused():
+    v_S = np.eye(3) + 0.1
+    with pytest.raises(DegenerateInputError, match=r"map_covariance_S has shape \(3, 3\)"):
+        fit_rotation(v_S, v_S, map_covariance_S=np.eye(3))

@@ -272,3 +272,37 @@ def test_characterise_sections_meets_design_goals():
     swapped = {**sections, "x_p": sections["x_a"], "x_a": sections["x_p"]}
     with pytest.raises(DegenerateInputError, match="section 'x_p' reads"):
         characterise_sections(acc, gyro, fs, swapped)
+
+
+def test_accel_map_covariance_matches_the_placements_scatter():
+    # Each rest stands off its nominal ±g by a random tangent tilt (σ_ε = 0.1° per component,
+    # the twin's table and faces), which leaves a common error Δ in every calibrated force:
+    # f_S,est = L_est⁻¹ L_true f_S,true = (I + Δ) f_S,true. Over 400 draws the scatter of vec(Δ)
+    # must match the mean predicted map_covariance. Tolerance: the empirical trace of 400 draws
+    # of 9 correlated entries (about 6 free) has relative sd √(2 / (400·6)) ≈ 3 %, the predicted
+    # one (σ_d² from 6 residual components each) ≈ √(2 / (400·6)) too: 15 % is over 3σ of both.
+    rng = np.random.default_rng(310)
+    K_H = np.diag([0.1, 0.104, 0.097]) + (1 - np.eye(3)) * rng.uniform(-0.0015, 0.0015, (3, 3))
+    zero = np.array([2.49, 2.52, 2.47])
+    L_true = K_H @ _accel_frame(K_H).T     # K_H = L R_S_H, S the accelerometer-defined frame
+    sigma_eps = 0.1 * DEG
+    deltas, predicted = [], []
+    for _ in range(400):
+        tilt = rng.normal(size=(6, 3)) * sigma_eps
+        axes = np.vstack([np.eye(3), np.eye(3)])
+        tilt -= np.einsum("ni,ni->n", tilt, axes)[:, None] * axes   # tangent to each pose's axis
+        cal = accel_six_position(_six_pose_means(K_H, zero, tilts=tilt))
+        deltas.append((np.linalg.solve(cal.K, L_true) - np.eye(3)).ravel())
+        predicted.append(cal.map_covariance)
+    empirical = np.cov(np.array(deltas).T)
+    predicted = np.mean(predicted, axis=0)
+    assert np.trace(predicted) == pytest.approx(np.trace(empirical), rel=0.15)
+    # and entry by entry (the structure: which entries of Δ the tilts move, and together);
+    # single entries scatter more than the trace (seeds 310–312 gave 5–11 % of the largest)
+    assert np.abs(predicted - empirical).max() < 0.2 * np.abs(empirical).max()
+
+
+def test_accel_map_covariance_is_none_for_the_paper_method():
+    K_H = np.diag([0.1, 0.104, 0.097])
+    cal = accel_six_position(_six_pose_means(K_H, np.full(3, 2.5)), method="paper")
+    assert cal.map_covariance is None

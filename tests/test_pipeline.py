@@ -263,3 +263,43 @@ def test_pose_that_moves_is_refused(csv_twin, tmp_path):
     table.to_csv(csv, index=False, float_format="%.9g")
     with pytest.raises(DegenerateInputError, match=r"stillest second still turns at .* °/s rms"):
         pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
+
+
+# ------------------------------------------------ R_B_S's predicted error on unseen units
+#: The twins of the Monte Carlo: other draws of the lab at four IMU/marker rates, both sides,
+#: each with a thigh and a shank unit and the paper's five poses (issue 28, item 5).
+_COVERAGE_RATES = ((500.0, 100.0), (1000.0, 200.0), (2000.0, 250.0), (100.0, 50.0))
+
+
+def _rbs_error_and_prediction(folder, seed):
+    """Per unit: (actual angle of R_est⁻¹ R_true, predicted_error_deg) [°] of one small twin."""
+    imu_rate, point_rate = _COVERAGE_RATES[seed % 4]
+    config = TwinConfig.small(seed=seed, shank=True, n_poses=5, imu_rate=imu_rate, point_rate=point_rate,
+                              side="left" if seed % 2 else "right")
+    generate(folder, config=config, progress=False)
+    out = {}
+    for unit, name in (("thigh", "study.toml"), ("shank", "study_shank.toml")):
+        study = load_study(folder / name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the small twin's short rests and gaps warn
+            seg = pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
+        out[unit] = (validation.rotation_error_deg(seg.R_B_S, study.truth()), seg.fit.predicted_error_deg)
+    return out
+
+
+@pytest.mark.slow
+def test_rbs_predicted_error_covers_the_truth_on_unseen_units(tmp_path):
+    # predicted_error_deg is the rms total angle √tr(P), not a per-axis σ. For a Gaussian δθ
+    # with covariance P the angle stays below it with probability 0.608 when P is isotropic
+    # (Maxwell: P(χ²₃ ≤ 3)) up to 0.683 when one axis dominates; σ² estimated from the
+    # residuals on 2n − 5 = 5 degrees of freedom lowers that to 0.535 (isotropic: P(F(3, 5) ≤ 1)).
+    # So a prediction that covers the truth puts 0.53–0.68 of the draws within it. Tolerance:
+    # two binomial sd of N draws, √(p(1 − p)/N) at p = 0.53 (0.68) for the lower (upper) end:
+    # N = 20 per unit: ≥ 0.31; N = 40 pooled: 0.37–0.83.
+    draws = [_rbs_error_and_prediction(tmp_path / str(seed), seed) for seed in range(201, 221)]
+    within = {unit: np.array([d[unit][0] <= d[unit][1] for d in draws]) for unit in ("thigh", "shank")}
+    for unit, hits in within.items():
+        assert hits.mean() >= 0.53 - 2 * np.sqrt(0.53 * 0.47 / hits.size), (unit, draws)
+    pooled = np.concatenate(list(within.values()))
+    assert (0.53 - 2 * np.sqrt(0.53 * 0.47 / pooled.size) <= pooled.mean()
+            <= 0.68 + 2 * np.sqrt(0.68 * 0.32 / pooled.size)), draws

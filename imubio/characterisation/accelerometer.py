@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from imubio.errors import DegenerateInputError
+from imubio.rotations import skew
 from imubio.sensor import ADXL203, AnalogSensorSpec
 
 _AXES = "xyz"
@@ -52,6 +53,12 @@ class AccelCalibration(_SensitivityMatrix):
     residuals_V : ndarray, shape (K, 3)
         Rest means minus the model at the assumed ±g poses [V]; with the
         table tilt these are ~g·tilt·sensitivity on the horizontal channels.
+    map_covariance : ndarray, shape (9, 9), optional
+        Covariance of the row-major ``vec(Δ)`` of the error this calibration
+        leaves in every specific force, ``f_S,est = (I + Δ) f_S,true``: the
+        placements' tilt (table, faces) estimated from the rests' residuals
+        (:func:`accel_six_position`, Notes). ``None`` when unknown (the
+        ``"paper"`` method, a calibration read from a file).
     """
 
     zero_V: np.ndarray
@@ -59,6 +66,7 @@ class AccelCalibration(_SensitivityMatrix):
     method: str
     R_S_H: np.ndarray
     residuals_V: np.ndarray
+    map_covariance: np.ndarray | None = None
 
     def apply(self, volts: np.ndarray) -> np.ndarray:
         """Specific force in S from accelerometer volts.
@@ -180,6 +188,22 @@ def accel_six_position(
         NaN, wrong shape, a rest that is not one axis up or down, or an axis
         without an up or a down pose (named).
 
+    Notes
+    -----
+    What the calibration leaves in S (``map_covariance``, ``"six_position"`` and
+    ``"tilt_robust"``). Each rest stands a little off its nominal ±g along its axis j
+    (table tilt, a face not square): its true force direction is ``±e_j + ε`` with ε
+    tangent to ``e_j``. Column j of K_H then comes out as ``K_H (e_j + d_j)`` with
+    ``d_j = (ε̄_up − ε̄_down)/2``, and every calibrated force carries the same error
+    ``Δ = [φ]× − R_S_H E R_S_Hᵀ`` (E's columns the d_j; φ the turn of S that keeps K
+    lower-triangular), common to every later pose, so no pose's residual shows it. The
+    rests' residuals show the sum ``s_j = (ε̄_up + ε̄_down)/2`` instead, which for
+    independent, zero-mean up and down placements has the variance of d_j: the six
+    tangent components of the s_j (in the H-frame force K_H⁻¹ r / g) estimate d's
+    variance per component, σ_d² = Σ |s_j|² / 6, and ``map_covariance`` = σ_d² T Tᵀ with
+    T (9, 6) the map from E's six off-diagonal entries to vec(Δ). Sensitivity errors
+    (E's diagonal, noise only: ~1e-5) are left out.
+
     Examples
     --------
     >>> import numpy as np
@@ -227,7 +251,7 @@ def accel_six_position(
             zero[j] = v[hor, j].mean()
             sens[j] = (v[up, j].mean() - zero[j]) / g
         K = np.diag(sens)
-        return AccelCalibration(zero, K, method, np.eye(3), v - zero - f @ K.T)
+        return AccelCalibration(zero, K, method, np.eye(3), v - zero - f @ K.T)  # no map covariance
     missing = _coverage_message(axis, sign)
     if missing:
         raise DegenerateInputError(
@@ -249,4 +273,24 @@ def accel_six_position(
             "check the accelerometer wiring/channel order"
         )
     L, R_S_H = _lq(K_H)
-    return AccelCalibration(zero, L, method, R_S_H, v - zero - f @ K_H.T)
+    residuals = v - zero - f @ K_H.T
+    return AccelCalibration(zero, L, method, R_S_H, residuals,
+                            _map_covariance(residuals, axis, sign, K_H, R_S_H, g))
+
+
+def _map_covariance(residuals_V, axis, sign, K_H, R_S_H, g) -> np.ndarray:
+    """Covariance (9, 9) of vec(Δ), the error common to every calibrated force (see
+    :func:`accel_six_position`, Notes), from the rests' residuals."""
+    r = np.linalg.solve(K_H, residuals_V.T).T / g      # tangent placement errors, in H [rad]
+    sums = []
+    for j in range(3):
+        s_j = 0.5 * (r[(axis == j) & (sign > 0)].mean(axis=0) + r[(axis == j) & (sign < 0)].mean(axis=0))
+        sums += [s_j[k] for k in range(3) if k != j]
+    var_d = float(np.mean(np.square(sums)))
+    T = np.empty((9, 6))
+    for n, (k, j) in enumerate((k, j) for j in range(3) for k in range(3) if k != j):
+        E_S = R_S_H[:, k, None] * R_S_H[:, j][None, :]          # R_S_H e_k e_jᵀ R_S_Hᵀ
+        phi = np.array([-E_S[1, 2], E_S[0, 2], -E_S[0, 1]])    # keeps L lower-triangular
+        T[:, n] = (skew(phi) - E_S).ravel()
+    return var_d * T @ T.T
+
