@@ -15,7 +15,11 @@ segments about axes other than the hinge (a movement purely about the hinge iden
 axis too, as long as the two segments' rates do not keep one ratio).
 
 Each axis is found up to its sign; :func:`hinge_axes` returns them as found, and the caller
-points them to one side (:func:`point_along`). Arrays are time-first; rates in rad/s.
+points them to one side (:func:`point_along`). :func:`hinge_heading` turns the axes into the
+heading between two 6-D filters' earth frames. :func:`centre_heading` takes Seel's second
+constraint instead, the joint's position: its centre is one point of both segments, so it
+accelerates alike seen from either sensor, which fixes the heading without assuming a hinge.
+Arrays are time-first; rates in rad/s.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from imubio.errors import DegenerateInputError
 
-__all__ = ["HingeAxes", "HingeHeading", "hinge_axes", "hinge_heading", "hinge_residual", "point_along"]
+__all__ = ["CentreHeading", "HingeAxes", "HingeHeading", "centre_heading", "hinge_axes", "hinge_heading",
+           "hinge_residual", "point_along"]
 
 #: The fit stops when the step in the four angles is below this [rad].
 STEP_TOL_RAD = 1e-10
@@ -339,3 +344,161 @@ def point_along(axis: ArrayLike, reference: ArrayLike) -> NDArray[np.float64]:
     """
     a = np.asarray(axis, float)
     return -a if float(a @ np.asarray(reference, float)) < 0 else a
+
+
+@dataclass(frozen=True)
+class CentreHeading:
+    """The joint's centre seen from each sensor and the turn about the vertical between the two
+    sensors' earth frames, as :func:`centre_heading` found them.
+
+    Attributes
+    ----------
+    o1_S1 : ndarray, shape (3,) — the joint's centre from the proximal sensor, in S₁ [m]
+    o2_S2 : ndarray, shape (3,) — from the distal sensor, in S₂ [m]
+    turn_rad : float — δ, the turn about the vertical that carries the distal sensor's earth frame
+        into the proximal one's [rad]
+    turn_sd_rad : float — δ's formal standard error from the cost's curvature [rad], the residuals
+        taken as independent (they are not: it understates the error)
+    offset_E1_mps2 : ndarray, shape (2,) — the constant horizontal offset fitted (x, y in E₁) [m/s²]
+    rms_residual_mps2 : float — RMS of the constraint's residual per component [m/s²]
+    n_samples : int — the samples the fit used
+    """
+
+    o1_S1: np.ndarray
+    o2_S2: np.ndarray
+    offset_E1_mps2: np.ndarray
+    turn_rad: float
+    turn_sd_rad: float
+    rms_residual_mps2: float
+    n_samples: int
+
+
+def _rate_matrices(omega_S: NDArray, omega_dot_S: NDArray) -> NDArray:
+    """K = [ω̇]× + [ω]×[ω]× (N, 3, 3): the specific force at a point o fixed in the sensor's body is
+    f + K o (the paper's eq. 6)."""
+    from imubio.rotations import skew
+
+    S = skew(omega_S)
+    return skew(omega_dot_S) + S @ S
+
+
+def _centre_fit(A1: NDArray, F1: NDArray, A2: NDArray, F2: NDArray, delta: float) -> tuple[float, NDArray]:
+    """The least-squares joint centres (o₁, o₂) and horizontal offset b at a given δ, linear in
+    them, and the cost."""
+    Rz, _ = _turn_about_vertical(delta)
+    offset = np.broadcast_to(np.eye(3)[:, :2], (len(A1), 3, 2))
+    A = np.concatenate([A1, -(Rz @ A2), offset], axis=2).reshape(-1, 8)
+    y = (F2 @ Rz.T - F1).ravel()
+    o, *_ = np.linalg.lstsq(A, y, rcond=None)
+    e = A @ o - y
+    return float(e @ e), o
+
+
+def centre_heading(R_E1_S1: ArrayLike, f1_S1: ArrayLike, omega1_S1: ArrayLike, omega_dot1_S1: ArrayLike,
+                   R_E2_S2: ArrayLike, f2_S2: ArrayLike, omega2_S2: ArrayLike, omega_dot2_S2: ArrayLike,
+                   *, grid_step_deg: float = 1.0) -> CentreHeading:
+    """The turn about the vertical between two sensors' earth frames from their accelerometers: the
+    joint's centre is one point of both segments, so it accelerates alike seen from either.
+
+    Seel, Raisch and Schauer (2014), Sensors 14:6891, find the joint's position in each sensor
+    from this: the specific force at a point o fixed in a sensor's segment is f + K o, with
+    K = [ω̇]× + [ω]×[ω]× (the paper's eq. 6), and at the joint's centre o₁ (in S₁) and o₂ (in S₂) it
+    is the same vector. With each sensor's orientation in its 6-D filter's earth frame, which
+    agree on the vertical but not on the heading (E₁ = R_z(δ) E₂), that is
+
+        R_E1_S1 (f₁ + K₁ o₁) = R_z(δ) R_E2_S2 (f₂ + K₂ o₂)      at every instant,
+
+and its horizontal part fixes δ: the joint's centre moves (forward and back in a sit-to-stand)
+    the same way seen from both. It assumes a joint with a fixed centre, not a hinge: the axial
+    rotation a knee couples to its flexion costs it nothing. A constant horizontal offset b (in E₁)
+    is fitted beside: a filter's constant tilt error leaks gravity (9.81 m/s² × the tilt) into the
+    horizontal as a constant, which would otherwise pull δ towards it. This minimises the squared
+    residual over o₁, o₂, b (linear: solved exactly at each δ) and δ (a grid of ``grid_step_deg``,
+    then a bounded scalar search about the best point).
+
+    Parameters
+    ----------
+    R_E1_S1, R_E2_S2 : array_like, shape (N, 3, 3)
+        Each sensor's orientation in its filter's earth frame (z up), on the same instants.
+    f1_S1, f2_S2 : array_like, shape (N, 3) — specific force in each sensor's frame [m/s²]
+    omega1_S1, omega2_S2 : array_like, shape (N, 3) — angular rate, in each sensor's frame [rad/s]
+    omega_dot1_S1, omega_dot2_S2 : array_like, shape (N, 3) — its time derivative [rad/s²]
+        (low-pass the rates and the forces alike first: differentiation amplifies noise).
+        Samples where anything is NaN are left out.
+    grid_step_deg : float — the grid's step over δ [°]
+
+    Returns
+    -------
+    CentreHeading
+
+    Raises
+    ------
+    DegenerateInputError
+        Fewer than :data:`MIN_SAMPLES` samples, arrays of other shapes, or a movement that does
+        not determine the centres or the heading (no rotation, no horizontal acceleration).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> rng = np.random.default_rng(3)
+    >>> n = 300
+    >>> R1, R2 = Rotation.random(n, random_state=1).as_matrix(), Rotation.random(n, random_state=2).as_matrix()
+    >>> w1, w2, wd1, wd2 = (rng.normal(size=(n, 3)) for _ in range(4))
+    >>> o1, o2 = np.array([0.0, -0.25, 0.05]), np.array([0.02, 0.12, -0.04])
+    >>> F_E1 = rng.normal(size=(n, 3)) + [0.0, 0.0, 9.81]            # the centre's specific force
+    >>> f1 = np.einsum("nji,nj->ni", R1, F_E1) - np.cross(wd1, o1) - np.cross(w1, np.cross(w1, o1))
+    >>> Rz = Rotation.from_euler("z", 40, degrees=True).as_matrix()           # E1 = Rz E2
+    >>> f2 = np.einsum("nji,nj->ni", R2, F_E1 @ Rz) - np.cross(wd2, o2) - np.cross(w2, np.cross(w2, o2))
+    >>> fit = centre_heading(R1, f1, w1, wd1, R2, f2, w2, wd2)
+    >>> round(float(np.degrees(fit.turn_rad)), 6), np.round(fit.o2_S2, 6) + 0.0
+    (40.0, array([ 0.02,  0.12, -0.04]))
+    """
+    from scipy.optimize import minimize_scalar
+
+    arrays = [np.asarray(a, float) for a in (R_E1_S1, f1_S1, omega1_S1, omega_dot1_S1,
+                                             R_E2_S2, f2_S2, omega2_S2, omega_dot2_S2)]
+    n = len(arrays[0])
+    if any(len(a) != n for a in arrays) or arrays[0].shape[1:] != (3, 3) or arrays[4].shape[1:] != (3, 3) or any(
+            a.shape[1:] != (3,) for a in arrays[1:4] + arrays[5:]):
+        raise DegenerateInputError(f"the joint centre's heading needs (N, 3, 3) orientations and (N, 3) forces, rates "
+                                   f"and their derivatives on the same instants; got shapes "
+                                   f"{[a.shape for a in arrays]}: resample one sensor onto the other's samples first")
+    ok = np.all([np.isfinite(a.reshape(n, -1)).all(axis=1) for a in arrays], axis=0)
+    if ok.sum() < MIN_SAMPLES:
+        raise DegenerateInputError(f"only {int(ok.sum())} samples have both sensors' orientations, forces and rates "
+                                   f"finite; the joint centre's heading needs at least {MIN_SAMPLES}")
+    R1, f1, w1, wd1, R2, f2, w2, wd2 = (a[ok] for a in arrays)
+    A1, A2 = R1 @ _rate_matrices(w1, wd1), R2 @ _rate_matrices(w2, wd2)
+    F1, F2 = np.einsum("nij,nj->ni", R1, f1), np.einsum("nij,nj->ni", R2, f2)
+    _check_centres_determined(np.concatenate([A1, -A2, np.broadcast_to(np.eye(3)[:, :2], (len(A1), 3, 2))],
+                                             axis=2).reshape(-1, 8))
+
+    def cost(delta):
+        return _centre_fit(A1, F1, A2, F2, delta)[0]
+
+    step = np.radians(grid_step_deg)
+    grid = np.arange(-np.pi, np.pi, step)
+    best = float(grid[int(np.argmin([cost(d) for d in grid]))])
+    delta = float(minimize_scalar(cost, bounds=(best - step, best + step), method="bounded",
+                                  options={"xatol": 1e-9}).x)
+    c, o = _centre_fit(A1, F1, A2, F2, delta)
+    h = 1e-4                                    # the cost's curvature in δ, by central differences [rad]
+    curvature = (cost(delta + h) - 2 * c + cost(delta - h)) / h**2
+    dof = max(3 * len(R1) - 9, 1)
+    if not curvature > 0:
+        raise DegenerateInputError("the sensors' accelerations do not determine the heading (the joint's centre does "
+                                   "not accelerate horizontally); the heading needs a movement of the joint's centre")
+    sd = float(np.sqrt(2.0 * c / dof / curvature))
+    return CentreHeading(o[:3], o[3:6], o[6:], float(np.angle(np.exp(1j * delta))), sd,
+                         float(np.sqrt(c / (3 * len(R1)))), len(R1))
+
+
+def _check_centres_determined(A: NDArray) -> None:
+    """Refuse a movement that leaves a component of a joint centre undetermined (no rotation, or
+    rotation about one axis only)."""
+    s = np.linalg.svd(A, compute_uv=False)
+    if not np.isfinite(s).all() or s[-1] <= 1e-6 * max(s[0], 1e-300):
+        raise DegenerateInputError(
+            "the rates do not determine the joint's centre from the sensors (the segments still, or turning about "
+            "one axis only); fit over a trial with movement of the joint")

@@ -124,3 +124,78 @@ def test_hinge_heading_recovers_the_turn_within_its_formal_error():
     assert abs(np.degrees(fit.turn_rad) - 40.0) <= 4 * np.degrees(fit.turn_sd_rad), fit
     assert np.degrees(fit.turn_sd_rad) < 0.2
     assert _angle_deg(fit.j1_B1, [0, 0, 1.0]) < 0.5 and _angle_deg(fit.j2_B2, [0, 0, 1.0]) < 0.5
+
+
+#: Simulated accelerometer white noise per axis [m/s²] (about the twin's residual after 6 Hz low-pass).
+FORCE_SD = 0.02
+#: The known joint centre in each sensor's frame [m] and the known heading between the filters [°].
+O1, O2, TURN_DEG = np.array([-0.10, 0.25, 0.06]), np.array([-0.05, -0.05, -0.12]), -137.0
+
+
+def _ball_joint(rng, n=800):
+    """Two sensors on a ball joint (three rotational degrees of freedom, not a hinge): each
+    orientation, rate and angular acceleration drawn at random, the joint centre's specific force
+    in E₁ a random horizontal movement plus gravity; each sensor's specific force the centre's
+    less K o (eq. 6), so the constraint holds exactly before noise."""
+    R1 = Rotation.random(n, random_state=rng.integers(1 << 30)).as_matrix()
+    R2 = Rotation.random(n, random_state=rng.integers(1 << 30)).as_matrix()
+    w1, w2 = rng.normal(0, 1.0, (n, 3)), rng.normal(0, 1.0, (n, 3))
+    wd1, wd2 = rng.normal(0, 3.0, (n, 3)), rng.normal(0, 3.0, (n, 3))
+    F_E1 = np.column_stack([rng.normal(0, 0.5, (n, 2)), 9.81 + rng.normal(0, 0.5, n)])
+    Rz = Rotation.from_euler("z", TURN_DEG, degrees=True).as_matrix()          # E₁ = R_z E₂
+
+    def force(R, F_E, w, wd, o):
+        return np.einsum("nji,nj->ni", R, F_E) - np.cross(wd, o) - np.cross(w, np.cross(w, o))
+
+    return R1, force(R1, F_E1, w1, wd1, O1), w1, wd1, R2, force(R2, F_E1 @ Rz, w2, wd2, O2), w2, wd2
+
+
+def test_centre_heading_without_noise_is_exact_and_takes_a_filters_tilt_as_an_offset():
+    R1, f1, w1, wd1, R2, f2, w2, wd2 = _ball_joint(np.random.default_rng(5))
+    fit = hinge_axis.centre_heading(R1, f1, w1, wd1, R2, f2, w2, wd2)
+    assert np.degrees(fit.turn_rad) == pytest.approx(TURN_DEG, abs=1e-6)
+    assert np.allclose(fit.o1_S1, O1, atol=1e-9) and np.allclose(fit.o2_S2, O2, atol=1e-9)
+    assert fit.rms_residual_mps2 < 1e-9 and np.allclose(fit.offset_E1_mps2, 0.0, atol=1e-9)
+    # the proximal filter's earth frame tilted by 0.3° (its vertical off): gravity leaks into the
+    # horizontal as a constant 9.81·sin(0.3°) = 0.051 m/s², which the offset takes, δ unmoved to
+    # first order (the centre's own force, 0.5 m/s² horizontal, tilts by 0.3° as well: 0.003 m/s²)
+    tilt = Rotation.from_euler("x", 0.3, degrees=True).as_matrix()
+    tilted = hinge_axis.centre_heading(tilt @ R1, f1, w1, wd1, R2, f2, w2, wd2)
+    assert np.degrees(tilted.turn_rad) == pytest.approx(TURN_DEG, abs=0.02)
+    assert np.linalg.norm(tilted.offset_E1_mps2) == pytest.approx(9.81 * np.sin(np.radians(0.3)), rel=0.1)
+
+
+def test_centre_heading_recovers_the_turn_within_its_formal_error_and_agrees_with_least_squares():
+    rng = np.random.default_rng(28)
+    R1, f1, w1, wd1, R2, f2, w2, wd2 = _ball_joint(rng)
+    f1 = f1 + rng.normal(0, FORCE_SD, f1.shape)
+    f2 = f2 + rng.normal(0, FORCE_SD, f2.shape)
+    fit = hinge_axis.centre_heading(R1, f1, w1, wd1, R2, f2, w2, wd2)
+    # white noise, as the formal error assumes: within 4σ of the truth, and σ resolved
+    sd = np.degrees(fit.turn_sd_rad)
+    assert abs(np.degrees(fit.turn_rad) - TURN_DEG) <= 4 * sd and 0.001 < sd < 0.5, (fit, sd)
+    # the residual is the two accelerometers' noise: √2 σ per component (10 % for the estimate's spread)
+    assert fit.rms_residual_mps2 == pytest.approx(np.sqrt(2) * FORCE_SD, rel=0.1)
+
+    # an independent reference: scipy's least_squares over all seven unknowns at once
+    def residual(x):                 # x: o₁, o₂, the horizontal offset (2), δ
+        Rz = Rotation.from_euler("z", x[8]).as_matrix()
+        a = np.einsum("nij,nj->ni", R1, f1 + np.cross(wd1, x[:3]) + np.cross(w1, np.cross(w1, x[:3])))
+        b = np.einsum("nij,nj->ni", R2, f2 + np.cross(wd2, x[3:6]) + np.cross(w2, np.cross(w2, x[3:6])))
+        return (a - b @ Rz.T + np.r_[x[6:8], 0.0]).ravel()
+
+    ref = least_squares(residual, np.r_[np.zeros(8), np.radians(TURN_DEG + 5.0)], xtol=1e-14, ftol=1e-14).x
+    assert np.degrees(fit.turn_rad) == pytest.approx(np.degrees(ref[8]), abs=1e-5)
+    assert np.allclose(np.r_[fit.o1_S1, fit.o2_S2, fit.offset_E1_mps2], ref[:8], atol=1e-7)
+
+
+def test_centre_heading_refuses_still_segments_and_mismatched_arrays():
+    R1, f1, w1, wd1, R2, f2, w2, wd2 = _ball_joint(np.random.default_rng(1))
+    zero = np.zeros_like(w1)
+    with pytest.raises(DegenerateInputError, match="do not determine the joint's centre"):
+        hinge_axis.centre_heading(R1, f1, zero, zero, R2, f2, zero, zero)
+    with pytest.raises(DegenerateInputError, match="on the same instants"):
+        hinge_axis.centre_heading(R1, f1, w1, wd1, R2[:-1], f2[:-1], w2[:-1], wd2[:-1])
+    nan = np.full_like(w1, np.nan)
+    with pytest.raises(DegenerateInputError, match="only 0 samples"):
+        hinge_axis.centre_heading(R1, f1, nan, wd1, R2, f2, w2, wd2)
