@@ -38,7 +38,17 @@ this module uses. Per trial:
      seated rotation is not assumed. It needs the trial to move the joint, and it costs what
      the movement leaves undetermined: a shank that stays near vertical (8–24° on the twin's
      rises) turns its axis about its own long axis almost as the heading does, so the turn is
-     off by 0.02–2.4° on the twin's natural rises (docs/joint_angles.md).
+     off by 0.02–2.4° on the twin's natural rises (docs/joint_angles.md); and the twin's knee is
+     no hinge (its axial rotation moves by 5–8° through a rise).
+   * ``heading="joint_centre"`` (no markers): so that the knee's centre, one point of both
+     segments, accelerates alike seen from either IMU (:func:`joint_centre`,
+     :func:`imubio.hinge_axis.centre_heading`; Seel, Raisch and Schauer 2014's second constraint):
+     the centre from each sensor and the turn fitted together over the trial up to any gyro's rail,
+     from the accelerometers and gyros low-passed at :data:`CENTRE_CUTOFF_HZ`, each sensor's
+     orientation its gyro integrated from the still start's inclination. It assumes a joint
+     with a fixed centre, not a hinge, so the knee's coupled axial rotation costs it nothing; it
+     needs the centre to accelerate horizontally (the knee goes forward and back in a
+     sit-to-stand). On the twin's natural rises the turn is off the markers' by 0.1–0.7°.
 
 3. **Joint angles** by the ISB JCS (:func:`imubio.joints.joint_angles`) from the two IMU
    segments and from the two marker segments (``segment_pose``), on the proximal
@@ -64,12 +74,12 @@ from imubio.errors import AnatomyWarning, DataQualityWarning, DegenerateInputErr
 from imubio.orientation import heading_offset, orientation_vqf, remove_heading_offset
 
 __all__ = ["HEADINGS", "JointTrial", "imu_segment_orientation", "still_start", "flexion_axis",
-           "flexion_axis_turn", "compare_joint_trial",
+           "flexion_axis_turn", "joint_centre", "compare_joint_trial",
            "compare_joint", "joint_table", "peak_flexion_agreement", "compare_session", "unclipped",
            "joint_figures"]
 
 #: How the two IMUs' headings are made to agree (module notes).
-HEADINGS = ("markers", "parallel_axes", "flexion_axis")
+HEADINGS = ("markers", "parallel_axes", "flexion_axis", "joint_centre")
 #: The leading samples where both segments turn slower than this are the still start [°/s].
 STILL_OMEGA_DPS = 10.0
 #: Samples before the first one above ``STILL_OMEGA_DPS`` left out of the still start [s].
@@ -408,6 +418,117 @@ def _flexion_axis_heading(proximal, distal, name, R_E_Bp, R_E_Bd, still_mask, sa
                                    fit.turn_rad, fit.turn_sd_rad, fit.rms_residual_rad)
 
 
+#: The rates and forces are low-passed here before ω̇ is taken for the joint centre's heading [Hz]:
+#: a sit-to-stand's movement lies below 3 Hz, and differentiating the gyro amplifies its noise.
+CENTRE_CUTOFF_HZ = 6.0
+
+
+def _centre_signals(result, name: str, t_ref: np.ndarray):
+    """Trial ``name``'s calibrated f_S, ω_S and ω̇_S low-passed at :data:`CENTRE_CUTOFF_HZ` on the
+    sensor's own samples, then linear on ``t_ref`` (optical clock), each (N, 3); NaN outside the
+    recording and within :data:`RAIL_GUARD_S` of a rail flag."""
+    t_imu, fs, omega_S, f_S = result.imu_in_si(name)
+    cutoff = min(CENTRE_CUTOFF_HZ, 0.4 * fs)
+    omega_lp = signals.lowpass(np.asarray(omega_S, float), fs, cutoff)
+    out = [signals.lowpass(np.asarray(f_S, float), fs, cutoff), omega_lp, signals.derivative(omega_lp, fs)]
+    railed = ~np.isfinite(_gyro_on(result, name, np.asarray(t_imu, float))).all(axis=1)
+    for x in out:
+        x[railed] = np.nan
+    return [np.column_stack([np.interp(t_ref, t_imu, x[:, k], left=np.nan, right=np.nan) for k in range(3)])
+            for x in out]
+
+
+def _strapdown_quat(omega_S: np.ndarray, f_S: np.ndarray, fs: float, still: np.ndarray) -> np.ndarray:
+    """q_E'_S (N, 4): the gyro integrated from the still start's inclination (mean specific force over
+    ``still``, heading zero), no accelerometer correction after it. Over a trial of seconds the
+    calibrated gyro drifts by hundredths of a degree, where a 6-D filter's inclination is pulled by
+    the movement's horizontal acceleration (its accelerometer correction), which the joint centre's
+    heading would take for the knee's."""
+    from scipy.spatial.transform import Rotation
+
+    up_S = np.mean(f_S[still], axis=0)
+    q = np.empty((len(omega_S), 4))
+    q[0] = Rotation.align_vectors([[0.0, 0.0, 1.0]], [up_S])[0].as_quat(scalar_first=True)
+    q[1:] = Rotation.from_rotvec(0.5 * (omega_S[1:] + omega_S[:-1]) / fs).as_quat(scalar_first=True)
+    step = 1                                  # prefix products q₀ ⊗ s₁ ⊗ … ⊗ s_k, log₂ N vectorised steps
+    while step < len(q):
+        q[step:] = rotations.quat_multiply(q[:-step].copy(), q[step:])
+        step *= 2
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _heading_between(R_E_S: np.ndarray, R_F_S: np.ndarray) -> float:
+    """The turn h about the vertical with R_E_S ≈ R_z(h) R_F_S (two z-up earth frames E and F of one
+    sensor), circular mean over the samples [rad]."""
+    M = R_E_S @ np.swapaxes(R_F_S, 1, 2)
+    return float(np.angle(np.mean(np.exp(1j * np.arctan2(M[:, 1, 0], M[:, 0, 0])))))
+
+
+def joint_centre(proximal, distal, name: str, q_E_Bp=None, q_E_Bd=None) -> hinge_axis.CentreHeading:
+    """The heading between the two IMUs' earth frames from the joint's centre, which both sensors'
+    accelerometers see accelerate alike (:func:`imubio.hinge_axis.centre_heading`; Seel, Raisch and
+    Schauer 2014): the heading of ``heading="joint_centre"``.
+
+    The fit uses the proximal IMU's samples where either segment moves (|ω| above
+    :data:`STILL_OMEGA_DPS`) up to the first rail flag of either gyro, the rates and forces
+    low-passed at :data:`CENTRE_CUTOFF_HZ`, the distal ones interpolated onto the proximal samples.
+    Each sensor's orientation there is its gyro integrated from the still start's inclination (a
+    6-D filter's inclination follows the movement's acceleration a little, which biases the turn by
+    up to 1.3° on small twins); the turn found is then carried to the 6-D filters' earth frames
+    the joint angles use (their heading against the integrated one, over the same samples).
+
+    Parameters
+    ----------
+    proximal, distal : imubio.contract.ChainResult
+        The chains' results on the two segments' studies; both name the trial ``name``.
+    name : str
+    q_E_Bp, q_E_Bd : tuple (time, fs, q_E_B), optional
+        Each segment's 6-D filter orientation (:func:`imu_segment_orientation`, as quaternions),
+        when already at hand.
+
+    Returns
+    -------
+    imubio.hinge_axis.CentreHeading
+        The knee's centre from each sensor (in its frame S) and δ between the 6-D filters' earth
+        frames: R_E1 = R_z(δ) R_E2.
+
+    Raises
+    ------
+    DegenerateInputError
+        No still start, or the trial does not move the joint enough before any gyro clips.
+    """
+    import dataclasses
+
+    t_ref = np.asarray(proximal.imu_in_si(name)[0], float)
+    (f1, w1, wd1), (f2, w2, wd2) = _centre_signals(proximal, name, t_ref), _centre_signals(distal, name, t_ref)
+    rates = np.degrees(np.column_stack([np.linalg.norm(w1, axis=1), np.linalg.norm(w2, axis=1)]))
+    still_end = t_ref[still_start(t_ref, rates, name).stop - 1]
+    moving = np.nan_to_num(rates).max(axis=1) > STILL_OMEGA_DPS
+    railed = _saturated_on(proximal, name, t_ref, t_ref) | _saturated_on(distal, name, distal.imu_in_si(name)[0], t_ref)
+    use = moving & (np.cumsum(railed) == 0) & (t_ref > still_end)
+    if use.sum() < hinge_axis.MIN_SAMPLES:
+        raise DegenerateInputError(f"trial {name!r}: the segments move (above {STILL_OMEGA_DPS:g} °/s) before any gyro "
+                                   f"clips in only {int(use.sum())} IMU samples; heading='joint_centre' finds the "
+                                   "heading from the joint's movement: use a trial that moves the joint, or "
+                                   "heading='markers'")
+    integrated, filtered = [], []
+    for res, pose in ((proximal, q_E_Bp), (distal, q_E_Bd)):
+        t, fs, omega_S, f_S = res.imu_in_si(name)
+        q_F_S = _strapdown_quat(np.asarray(omega_S, float), np.asarray(f_S, float), fs, np.asarray(t) <= still_end)
+        integrated.append(_on_quat(t, q_F_S, t_ref[use]))
+        t, _, q = pose if pose is not None else _imu_segment_quat(res, name)
+        filtered.append(_on_quat(t, q, t_ref[use]) @ np.asarray(res.R_B_S_of(name), float))
+    try:
+        fit = hinge_axis.centre_heading(integrated[0], f1[use], w1[use], wd1[use],
+                                        integrated[1], f2[use], w2[use], wd2[use])
+    except DegenerateInputError as err:
+        raise DegenerateInputError(f"trial {name!r}: {err}; heading='joint_centre' needs the joint to move "
+                                   "before any gyro clips: use heading='markers'") from None
+    # E1 = Rz(h1) F1 = Rz(h1) Rz(δ') F2 = Rz(h1 + δ' − h2) E2
+    h1, h2 = (_heading_between(filtered[k], integrated[k]) for k in (0, 1))
+    return dataclasses.replace(fit, turn_rad=float(np.angle(np.exp(1j * (fit.turn_rad + h1 - h2)))))
+
+
 def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", heading: str = "markers",
                         offline: bool = False) -> JointTrial:
     """Joint angles of one trial from the two IMUs against the markers (module notes).
@@ -419,7 +540,7 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
         session (e.g. thigh and shank for the knee); both name the trial ``name``.
     name : str
     joint : {"knee", "hip", "ankle"}
-    heading : {"markers", "parallel_axes", "flexion_axis"}
+    heading : {"markers", "parallel_axes", "flexion_axis", "joint_centre"}
         How the two IMUs' headings are made to agree (:data:`HEADINGS`, module notes).
     offline : bool
         VQF's acausal variant.
@@ -466,9 +587,11 @@ def compare_joint_trial(proximal, distal, name: str, *, joint: str = "knee", hea
     elif heading == "parallel_axes":
         ok = mask & np.isfinite(R_E_Bp).all(axis=(1, 2)) & np.isfinite(R_E_Bd).all(axis=(1, 2))
         turn = -_parallel_axes_turn(R_E_Bp, R_E_Bd, ok)
-    else:
+    elif heading == "flexion_axis":
         fit = _flexion_axis_heading(proximal, distal, name, R_E_Bp, R_E_Bd, mask, saturated)
         turn = -fit.turn_rad
+    else:
+        turn = -joint_centre(proximal, distal, name, (t_p, None, q_E_Bp), (t_d, None, q_E_Bd)).turn_rad
     q_Bd = rotations.quat_from_matrix(np.where(np.isfinite(R_E_Bd), R_E_Bd, np.eye(3)))
     R_E_Bd_turned = rotations.matrix_from_quat(remove_heading_offset(q_Bd, turn))
     R_E_Bd_turned[~np.isfinite(R_E_Bd).all(axis=(1, 2))] = np.nan

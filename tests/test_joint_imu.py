@@ -145,6 +145,52 @@ def test_flexion_axis_heading_needs_no_markers_and_costs_far_less(thigh, shank, 
         assert abs(off) == pytest.approx(rotation[name], abs=0.3), (name, off)
 
 
+def test_joint_centre_heading_brings_every_natural_rise_within_the_goals(thigh, shank, by_markers):
+    # issue 28 item 7: without markers, the heading from the knee's centre, which both sensors'
+    # accelerometers see move alike (Seel 2014's second constraint). Measured on the committed twin
+    # (docs/joint_angles.md): internal rotation 0.13, 0.73, 0.44° RMSE, where the flexion axis gives
+    # 0.08, 0.46, 2.46° — the twin's knee is no hinge: its true rotation in the study's frames moves
+    # by 5-8° through a rise (truth/shank/<trial>_knee.csv), which a fixed centre does not mind
+    by_centre = joint_imu.compare_joint(thigh, shank, heading="joint_centre")
+    natural = _natural(thigh)
+    got = joint_imu.joint_table(by_centre).loc[natural]
+    for angle, goal in KNEE_GOALS_DEG.items():
+        assert (got[f"{angle}_rmse_deg"] <= goal).all(), (angle, got)
+    for name in natural:
+        true_rotation = pd.read_csv(KNEE / "truth" / "shank" / f"{name}_knee.csv")["internal_rotation_deg"]
+        assert np.ptp(true_rotation) > 4.0, name                    # the knee is not a hinge
+        # the turn is off the markers' by the rotation's bias: it is the only thing the heading changes
+        off = by_centre[name].heading_turn_deg - by_markers[name].heading_turn_deg
+        assert abs(off) == pytest.approx(got.loc[name, "internal_rotation_rmse_deg"], abs=0.3), (name, off)
+
+
+def test_joint_centre_is_one_point_of_the_subject_over_the_natural_rises(thigh, shank):
+    # the knee's centre seen from each sensor is fixed by the mounting: the natural rises, fitted
+    # one by one, put it within 2 cm of each other (a sensor 25-30 cm from the knee on the thigh,
+    # 12-14 cm on the shank); the fast rise is cut at the thigh's rail and not held to it
+    fits = [joint_imu.joint_centre(thigh, shank, name) for name in _natural(thigh)]
+    for attr, reach in (("o1_S1", (0.22, 0.34)), ("o2_S2", (0.08, 0.20))):
+        centres = np.array([getattr(f, attr) for f in fits])
+        assert np.ptp(centres, axis=0).max() < 0.02, (attr, centres)
+        assert reach[0] < np.linalg.norm(centres.mean(axis=0)) < reach[1], (attr, centres)
+
+
+def test_joint_centre_refuses_a_trial_that_does_not_move(thigh, shank):
+    class Still:
+        def __init__(self, result):
+            self._r = result
+
+        def __getattr__(self, attr):
+            return getattr(self._r, attr)
+
+        def imu_in_si(self, name):
+            t, fs, omega, f = self._r.imu_in_si(name)
+            return t, fs, np.zeros_like(omega), f
+
+    with pytest.raises(DegenerateInputError, match="heading='joint_centre' finds the heading from the joint's"):
+        joint_imu.joint_centre(Still(thigh), Still(shank), _natural(thigh)[0])
+
+
 def test_flexion_axis_points_to_the_right_in_both_segments(thigh, shank):
     for name in _natural(thigh):
         axes = joint_imu.flexion_axis(thigh, shank, name)
@@ -241,22 +287,28 @@ def test_gyro_rate_on_the_marker_samples_keeps_every_burst(imu_hz, marker_hz):
     assert time[still.stop - 1] == pytest.approx(4.0 - joint_imu.STILL_MARGIN_S, abs=2 / marker_hz)
 
 
-@pytest.mark.parametrize("imu_hz, marker_hz", [(100, 50), (1000, 200), (2000, 250)])
-def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, tmp_path):
+@pytest.mark.parametrize("imu_hz, marker_hz, side", [(100, 50, "left"), (1000, 200, "right"), (2000, 250, "right")])
+def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, side, tmp_path):
     # a small knee twin at another lab's rates: the still start is found from the gyros (VQF's
     # start-up reads 20-70 °/s in the first samples while the legs are still) and the knee
-    # meets its goals on the natural rise
+    # meets its goals on the natural rise with the heading from the markers. Without markers, from
+    # the joint's centre: flexion and adduction meet the goals too; rotation is 0.09-1.02° RMSE on
+    # eight small twins (docs/joint_angles.md), held to 1.5°: a small twin's short calibration
+    # recordings leave each R_B_S 0.2-0.3° off, whose part about the shank's long axis only the
+    # markers' heading absorbs, and the fit itself is within ±0.5° on the markers' own orientations,
+    # the filters' inclination adding up to 0.5° (1.3°, and the markers' 0.1-0.3° against the truth)
     from imubio.twin import TwinConfig, generate
 
-    generate(tmp_path, TwinConfig.small(shank=True, imu_rate=float(imu_hz), point_rate=float(marker_hz),
+    generate(tmp_path, TwinConfig.small(shank=True, imu_rate=float(imu_hz), point_rate=float(marker_hz), side=side,
                                         R_B_S_euler_deg=(10.0, 170.0, 0.0)), progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         thigh, shank = (pipeline.run(load_study(tmp_path / n)) for n in ("study.toml", "study_shank.toml"))
-    joint = joint_imu.compare_joint(thigh, shank, heading="markers")
-    metrics = joint["sts_natural_1"].metrics()
-    for angle, goal in KNEE_GOALS_DEG.items():
-        assert metrics[f"{angle}_rmse_deg"] <= goal, (angle, metrics)
+    for heading in ("markers", "joint_centre"):
+        metrics = joint_imu.compare_joint(thigh, shank, heading=heading)["sts_natural_1"].metrics()
+        goals = KNEE_GOALS_DEG if heading == "markers" else {**KNEE_GOALS_DEG, "internal_rotation": 1.5}
+        for angle, goal in goals.items():
+            assert metrics[f"{angle}_rmse_deg"] <= goal, (heading, angle, metrics)
 
 
 def test_a_shank_with_its_condyles_and_malleoli_swapped_is_named(tmp_path, thigh, by_markers):
