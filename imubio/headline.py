@@ -41,11 +41,12 @@ ROWS = [
      "{R_B_S_error_deg:.2f}°", "≤ {goal[R_B_S_error_deg]:g}°"),
     ("03", "marker ω_B vs true, RMSE, worst natural trial",
      "{marker_omega_rmse_dps:.2f} °/s", "≤ {goal[marker_omega_rmse_dps]:g} °/s"),
-    ("04", "gyro vs marker ω_B, all trials and axes pooled: RMSE, r (per axis, r is lower on the "
-           "out-of-plane axes, whose few °/s are near the noise: the notebook's table)",
+    ("04", "gyro vs marker ω_B, all axes pooled over the trials whose metrics cover half their movement or "
+           "more (the fast trial's clipped gyro leaves less: named, left out): RMSE, r (per axis, r is lower on "
+           "the out-of-plane axes, whose few °/s are near the noise: the notebook's table)",
      "{gyro_omega_rmse_dps:.2f} °/s, {gyro_omega_r:.5f}",
      "≤ {goal[gyro_omega_rmse_dps]:g} °/s, ≥ {goal[gyro_omega_r]:g}"),
-    ("04", "IMU (eq. 6) vs marker COM specific force, pooled: RMSE, r",
+    ("04", "IMU (eq. 6) vs marker COM specific force, pooled alike: RMSE, r",
      "{com_force_rmse_mps2:.3f} m/s², {com_force_r:.5f}",
      "≤ {goal[com_force_rmse_mps2]:g} m/s², ≥ {goal[com_force_r]:g}"),
     ("04", "gyro delay behind the markers ({delay_gyro_ms:.2f} ms; true {delay_gyro_true_ms:.2f} ms), "

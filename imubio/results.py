@@ -103,7 +103,7 @@ def relative_text(text: str, folder: Path) -> str:
     return text
 
 
-def study_results(result: ChainResult, *, movement_coverage: bool = False) -> dict:
+def study_results(result: ChainResult, *, movement_coverage: bool = True) -> dict:
     """The ``results.json`` content of either chain's result (module notes for the frames).
 
     Every document has ``format``, ``format_version``, ``alignment`` (``"static_poses"`` or
@@ -126,11 +126,11 @@ def study_results(result: ChainResult, *, movement_coverage: bool = False) -> di
     ``stages`` (as shipped, aligned, bias removed, low-pass: RMSE per axis and of |ω|
     [°/s], r, samples); its headline figures are the low-pass stage's.
 
-    With ``movement_coverage`` (the static-pose chain; off by default, which keeps the committed
-    ``notebooks/results.json`` as it is), each trial also carries ``movement_coverage`` (the
-    fraction of its movement its metrics cover), ``warnings`` name each trial below
-    :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE`, and ``pooled`` is over the other trials
-    (``pooled["trials"]`` lists them).
+    With ``movement_coverage`` (the static-pose chain; on by default, as ``imubio run`` writes it),
+    each trial also carries ``movement_coverage`` (the fraction of its movement its metrics cover),
+    ``warnings`` name each trial below :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE`, and
+    ``pooled`` is over the other trials (``pooled["trials"]`` lists them); ``movement_coverage=False``
+    pools every trial, as before issue 28.
 
     Examples
     --------

@@ -278,7 +278,7 @@ def goal_figures(result) -> dict[str, float]:
     figures["R_B_S_error_deg"] = rotation_error_deg(result.segment_cal.R_B_S, truth)
     errors = marker_omega_errors(study, result.markers)
     figures["marker_omega_rmse_dps"] = float(errors.loc[errors["natural"], "all axes [°/s]"].max())
-    pooled = result.pooled_metrics()
+    pooled = covered_pooled_metrics(result)
     figures["gyro_omega_rmse_dps"] = float(pooled.loc["omega_B", "rmse"])
     figures["gyro_omega_r"] = float(pooled.loc["omega_B", "r"])
     figures["com_force_rmse_mps2"] = float(pooled.loc["f_com_B", "rmse"])
@@ -296,6 +296,18 @@ def goal_figures(result) -> dict[str, float]:
     return figures
 
 
+def covered_pooled_metrics(result) -> pd.DataFrame:
+    """The pooled metrics the goals are stated for: over the trials whose metrics cover at least
+    :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE` of their movement (a trial whose gyro clipped
+    over most of its movement has metrics of its still parts only), as ``results.json`` pools them;
+    over every trial when none covers that much."""
+    from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
+
+    if not covering(result.comparisons, MIN_MOVEMENT_COVERAGE):
+        return result.pooled_metrics()
+    return result.pooled_metrics(min_coverage=MIN_MOVEMENT_COVERAGE)
+
+
 #: The goals each sensor of a study of several meets on its own (docs/goals.md, docs/sessions.md).
 SENSOR_GOALS = ("R_B_S_error_deg", "gyro_omega_rmse_dps", "gyro_omega_r", "com_force_rmse_mps2", "com_force_r")
 
@@ -306,7 +318,7 @@ def sensor_goals(chains: dict) -> pd.DataFrame:
     tables = {}
     for name, result in chains.items():
         truth = result.study.truth()
-        pooled = result.pooled_metrics()
+        pooled = covered_pooled_metrics(result)
         tables[name] = check_goals(segment_kind=result.study.segment.kind, measured={
             "R_B_S_error_deg": rotation_error_deg(result.segment_cal.R_B_S, truth),
             "gyro_omega_rmse_dps": float(pooled.loc["omega_B", "rmse"]),

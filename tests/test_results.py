@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -157,9 +158,20 @@ def test_movement_coverage_says_what_the_metrics_cover_and_leaves_the_rest_out_o
 def test_the_twins_clipped_fast_rise_covers_a_tenth_of_its_movement(result, doc):
     coverage = result.movement_coverage()
     assert coverage["sts_fast_1"] < 0.2 and all(v == 1.0 for n, v in coverage.items() if n != "sts_fast_1")
-    # results.json as committed: no coverage, every trial pooled
-    assert "movement_coverage" not in doc["trials"]["sts_fast_1"] and "trials" not in doc["pooled"]
-    covered = json.loads(results.dumps(results.study_results(result, movement_coverage=True)))
+    # asked not to, results.json pools every trial and says nothing of coverage (the documents before issue 28)
+    every = json.loads(results.dumps(results.study_results(result, movement_coverage=False)))
+    assert "movement_coverage" not in every["trials"]["sts_fast_1"] and "trials" not in every["pooled"]
+    assert every["pooled"]["omega_B_rmse_deg_s"] == pytest.approx(result.pooled_metrics().loc["omega_B", "rmse"],
+                                                                  rel=1e-5)
+    # by default (what imubio run and make reproduce write), the fast rise carries its coverage, is
+    # warned about and left out of the pool, and the goals' figures pool the same trials
+    covered = doc
+    committed = json.loads((Path(__file__).resolve().parents[1] / "notebooks" / "results.json").read_text("utf-8"))
+    assert committed["trials"]["sts_fast_1"]["movement_coverage"] == pytest.approx(coverage["sts_fast_1"], rel=1e-5)
+    assert committed["pooled"]["trials"] == [n for n in doc["trials"] if n != "sts_fast_1"]
+    truth = covered["truth_errors"]
+    assert truth["gyro_omega_rmse_dps"] == pytest.approx(covered["pooled"]["omega_B_rmse_deg_s"], rel=1e-5)
+    assert truth["com_force_r"] == pytest.approx(covered["pooled"]["f_com_B_r"], rel=1e-5)
     assert covered["trials"]["sts_fast_1"]["movement_coverage"] == pytest.approx(coverage["sts_fast_1"], rel=1e-5)
     assert covered["pooled"]["trials"] == [n for n in doc["trials"] if n != "sts_fast_1"]
     natural = result.pooled_metrics(min_coverage=0.5)
@@ -167,4 +179,4 @@ def test_the_twins_clipped_fast_rise_covers_a_tenth_of_its_movement(result, doc)
     assert any(w.startswith("trial 'sts_fast_1': its metrics cover 10% of the movement") for w in covered["warnings"])
     assert "movement_coverage" in results.trials_table(covered)
     assert {k: v for k, v in covered.items() if k not in ("trials", "pooled", "warnings")} == {
-        k: v for k, v in doc.items() if k not in ("trials", "pooled", "warnings")}
+        k: v for k, v in every.items() if k not in ("trials", "pooled", "warnings")}
