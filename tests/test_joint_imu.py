@@ -295,7 +295,7 @@ def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, side, tmp_
     # the joint's centre: flexion and adduction meet the goals too; rotation is 0.09-1.02° RMSE on
     # eight small twins (docs/joint_angles.md), held to 1.5°: a small twin's short calibration
     # recordings leave each R_B_S 0.2-0.3° off, whose part about the shank's long axis only the
-    # markers' heading absorbs, and the fit itself is within ±0.5° on the markers' own orientations,
+    # markers' heading absorbs, and the fit itself is within ±0.6° on the markers' own orientations,
     # the filters' inclination adding up to 0.5° (1.3°, and the markers' 0.1-0.3° against the truth)
     from imubio.twin import TwinConfig, generate
 
