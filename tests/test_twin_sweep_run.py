@@ -50,7 +50,7 @@ GYRO_OWN_DPS = 0.40
 #: (the default twin's 0.2 ms goal is a fiftieth of its 10 ms sample; 0.18-0.55 ms measured here).
 DELAY_MARKER_SAMPLES = 0.1
 #: The knee's goals on every natural rise [° RMSE], headings from the markers (docs/joint_angles.md).
-KNEE_GOALS_DEG = {"flexion": 0.5, "adduction": 1.0, "internal_rotation": 1.0}
+KNEE_GOALS_DEG = validation.KNEE_GOALS_DEG
 #: The markers' knee angles against the noise-free truth [° RMSE]: 0.1 mm marker noise on 7-10 cm
 #: landmark spans is a few hundredths of a degree, filtered; 0.2° leaves room for 50 Hz markers.
 MARKERS_TRUTH_DEG = 0.2
