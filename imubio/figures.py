@@ -9,7 +9,9 @@ it never touches the committed figures).
 
 from __future__ import annotations
 
+import io
 import os
+import warnings
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -125,7 +127,8 @@ def save(fig, name: str, folder: str | os.PathLike | None = None,
     written = []
     for fmt in figure_formats(formats):
         path = out / f"{name}.{fmt}"
-        fig.savefig(path, format=fmt, metadata=_METADATA[fmt], bbox_inches="tight")
+        # laid out once by the style's constrained layout: bbox_inches="tight" would draw it twice
+        fig.savefig(path, format=fmt, metadata=_METADATA[fmt])
         written.append(path)
     if close:
         plt.close(fig)
@@ -138,16 +141,89 @@ def show(fig, name: str, folder: str | os.PathLike | None = None,
 
     Outside a notebook this is :func:`save`. Returns nothing, so that a notebook cell
     ending in ``show(...)`` prints no file paths (they differ between checkouts).
+
+    The notebook shows the PNG just written (at ``savefig.dpi``, drawn at the figure's own
+    size on the page), so a figure is drawn once, not again by the inline backend.
     """
-    save(fig, name, folder=folder, formats=formats, close=False)
+    written = save(fig, name, folder=folder, formats=formats, close=False)
     try:
         from IPython import get_ipython
-        from IPython.display import display
+        from IPython.display import Image, display
     except ImportError:  # pragma: no cover - IPython ships with the pinned environment
         get_ipython = None
     if get_ipython is not None and get_ipython() is not None:
-        display(fig)
+        display(_display_image(fig, written, Image))
     plt.close(fig)
+
+
+def _display_image(fig, written: list[Path], image_type):
+    """The PNG a notebook shows: the one written, else one drawn now (a run writing PDF or SVG only)."""
+    png = next((p.read_bytes() for p in written if p.suffix == ".png"), None)
+    if png is None:
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png", metadata=_METADATA["png"])
+        png = buffer.getvalue()
+    return image_type(data=png, format="png", width=round(fig.get_figwidth() * fig.dpi))
+
+
+def decimated(x: np.ndarray, y: np.ndarray, columns: int) -> np.ndarray:
+    """Indices of the samples of a line (x, y) that draw it as all of them do, at ``columns``
+    bins across its x range: each bin's first, last, lowest and highest sample (M4; Jugel et
+    al. 2014, "M4: a visualization-oriented time series data aggregation"), and every
+    non-finite sample with its neighbours, so a gap in the line stays where it was.
+
+    For drawing only: metrics are never computed on decimated data. With ``columns`` several
+    times the axes' width in pixels, no pixel column loses its extremes or its end points.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,) — increasing (e.g. time [s])
+    y : ndarray, shape (N,) — the values drawn
+    columns : int — bins across x (a line of at most 4 samples a bin is returned whole)
+
+    Returns
+    -------
+    ndarray of int, shape (M,) — increasing indices into x and y, M ≤ N
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 1, 100_001)
+    >>> keep = decimated(t, np.sin(40 * t), columns=1000)
+    >>> len(keep) <= 4000, int(keep[0]), int(keep[-1])
+    (True, 0, 100000)
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = len(x)
+    if n <= 4 * columns or columns < 1:
+        return np.arange(n)
+    bins = np.minimum(((x - x[0]) / (x[-1] - x[0]) * columns).astype(np.int64), columns - 1)
+    starts = np.flatnonzero(np.r_[True, bins[1:] != bins[:-1]])
+    stops = np.r_[starts[1:], n]
+    finite = np.isfinite(y)
+    filled = np.where(finite, y, np.nan)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a bin of NaN only: no extreme
+        low = np.fmin.reduceat(filled, starts)
+        high = np.fmax.reduceat(filled, starts)
+    of_bin = np.repeat(np.arange(len(starts)), stops - starts)
+    at_low = np.flatnonzero(filled == low[of_bin])
+    at_high = np.flatnonzero(filled == high[of_bin])
+    first_low = at_low[np.r_[True, of_bin[at_low][1:] != of_bin[at_low][:-1]]]
+    first_high = at_high[np.r_[True, of_bin[at_high][1:] != of_bin[at_high][:-1]]]
+    gaps = np.flatnonzero(~finite)
+    keep = np.concatenate([starts, stops - 1, first_low, first_high, gaps,
+                           np.clip(gaps - 1, 0, n - 1), np.clip(gaps + 1, 0, n - 1)])
+    return np.unique(keep)
+
+
+def _trace(ax, x, y, *args, **kwargs):
+    """``ax.plot(x, y, …)`` of a long trace, decimated for drawing (:func:`decimated`) at four
+    bins a pixel column of the figure's width as saved."""
+    fig = ax.get_figure()
+    dpi = plt.rcParams["savefig.dpi"]
+    columns = 4 * int(np.ceil(fig.get_figwidth() * (fig.dpi if dpi == "figure" else dpi)))
+    keep = decimated(x, y, columns)
+    return ax.plot(np.asarray(x)[keep], np.asarray(y)[keep], *args, **kwargs)
 
 
 def characterisation_recording(imu, sensor_cal, units: str = "V"):
@@ -167,7 +243,7 @@ def characterisation_recording(imu, sensor_cal, units: str = "V"):
     t = imu.time
     for ax, raw, what in ((axes[0], imu.accel_raw, "accelerometer"), (axes[1], imu.gyro_raw, "gyroscope")):
         for k, axis in enumerate("xyz"):
-            ax.plot(t, raw[:, k], lw=0.8, label=axis)
+            _trace(ax, t, raw[:, k], lw=0.8, label=axis)
         for r in sensor_cal.rests:
             ax.axvspan(t[r.start], t[min(r.stop, len(t)) - 1], color="0.85", lw=0)
         for r in sensor_cal.turns:
@@ -279,9 +355,9 @@ def marker_omega(marker_trials: dict):
     fig, axes = plt.subplots(n, 2, figsize=(7.0, 1.9 * n), sharex="row", squeeze=False)
     for row, (name, mk) in zip(axes, marker_trials.items()):
         for k, comp in enumerate("wxyz"):
-            row[0].plot(mk.time, mk.q_G_B[:, k], lw=0.9, label=comp)
+            _trace(row[0], mk.time, mk.q_G_B[:, k], lw=0.9, label=comp)
         for k, axis in enumerate("xyz"):
-            row[1].plot(mk.time, np.degrees(mk.omega_B[:, k]), lw=0.9, label=axis)
+            _trace(row[1], mk.time, np.degrees(mk.omega_B[:, k]), lw=0.9, label=axis)
         row[0].set_ylabel(f"{name}\nq_G_B")
         row[1].set_ylabel("ω_B [°/s]")
     axes[0, 0].legend(ncol=4, fontsize=7)
@@ -296,9 +372,9 @@ def omega_methods(time, omega_increment_B, omega_derivative_B, name: str):
     """ω_B by the increment method against the paper's 2 q* ⊗ q̇ (03): both, and their difference [°/s]."""
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(6.5, 3.8))
     for k, axis in enumerate("xyz"):
-        axes[0].plot(time, np.degrees(omega_increment_B[:, k]), lw=0.9, label=f"{axis}_B")
-        axes[1].plot(time, np.degrees(omega_derivative_B[:, k] - omega_increment_B[:, k]), lw=0.9,
-                     label=f"{axis}_B")
+        _trace(axes[0], time, np.degrees(omega_increment_B[:, k]), lw=0.9, label=f"{axis}_B")
+        _trace(axes[1], time, np.degrees(omega_derivative_B[:, k] - omega_increment_B[:, k]), lw=0.9,
+               label=f"{axis}_B")
     axes[0].set_ylabel("ω_B [°/s]")
     axes[1].set_ylabel("2 q*⊗q̇ − increment [°/s]")
     axes[1].set_xlabel("time [s]")
@@ -344,10 +420,10 @@ def fig3(comparison, quantity: str, segment_name: str = "segment"):
     imu = np.where(c.excluded[:, None], np.nan, imu)
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(6.0, 5.0))
     for k, ax in enumerate(axes):
-        ax.plot(c.time, imu[:, k] * scale, color=COLOURS["imu"], label="inertial sensor")
+        _trace(ax, c.time, imu[:, k] * scale, color=COLOURS["imu"], label="inertial sensor")
         if guard.any():
-            ax.plot(c.time, in_guard[:, k] * scale, color=COLOURS["imu"], lw=0.7, alpha=0.5)
-        ax.plot(c.time, mark[:, k] * scale, "--", color=COLOURS["markers"], label="markers")
+            _trace(ax, c.time, in_guard[:, k] * scale, color=COLOURS["imu"], lw=0.7, alpha=0.5)
+        _trace(ax, c.time, mark[:, k] * scale, "--", color=COLOURS["markers"], label="markers")
         if c.saturated.any():
             ax.fill_between(c.time, 0, 1, where=c.saturated, transform=ax.get_xaxis_transform(),
                             color="#f0b060", lw=0, label="sensor saturated")
@@ -408,13 +484,13 @@ def outlook_inclination(trial, segment_name: str = "segment"):
     t = trial
     fig, (ax, ax_err) = plt.subplots(2, 1, sharex=True, figsize=(6.0, 4.2),
                                      gridspec_kw={"height_ratios": [2, 1]})
-    ax.plot(t.time, t.inclination_imu_deg, color=COLOURS["imu"], label="IMU alone (VQF, 6-D)")
-    ax.plot(t.time, t.inclination_markers_deg, "--", color=COLOURS["markers"], label="markers")
+    _trace(ax, t.time, t.inclination_imu_deg, color=COLOURS["imu"], label="IMU alone (VQF, 6-D)")
+    _trace(ax, t.time, t.inclination_markers_deg, "--", color=COLOURS["markers"], label="markers")
     _shade_saturated(ax, t.time, t.saturated)
     ax.set_ylabel("inclination from vertical [°]")
     ax.legend(ncol=3, fontsize=7, loc="upper right")
     err = np.where(t.used, t.inclination_imu_deg - t.inclination_markers_deg, np.nan)
-    ax_err.plot(t.time, err, color="k", lw=0.8)
+    _trace(ax_err, t.time, err, color="k", lw=0.8)
     _shade_saturated(ax_err, t.time, t.saturated)
     ax_err.set_ylabel("IMU − markers [°]")
     ax_err.set_xlabel("time (optical clock) [s]")
@@ -519,8 +595,8 @@ def motion_omega(comparison, stage: str, start_s: float, stop_s: float, title: s
     series = [(a[:, k], b[:, k], f"ω_{axis} [°/s]") for k, axis in enumerate("xyz")]
     series.append((np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1), "|ω| [°/s]"))
     for ax, (ia, ob, label) in zip(axes, series):
-        ax.plot(t[win], ob, color=COLOURS["markers"], lw=1.0, label="optical")
-        ax.plot(t[win], ia, color=COLOURS["imu"], lw=0.8, ls="--", label="gyro (R_B_S, lag)")
+        _trace(ax, t[win], ob, color=COLOURS["markers"], lw=1.0, label="optical")
+        _trace(ax, t[win], ia, color=COLOURS["imu"], lw=0.8, ls="--", label="gyro (R_B_S, lag)")
         ax.set_ylabel(label)
     axes[0].legend(ncol=2, fontsize=7, loc="upper right")
     axes[-1].set_xlabel("time, optical clock [s]")
@@ -539,9 +615,9 @@ def motion_rigidity(segment, comparison, shade, title: str):
     err = (np.linalg.norm(comparison.omega_imu_B["bias removed"], axis=1)
            - np.linalg.norm(comparison.omega_ref_B["bias removed"], axis=1))
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7.0, 3.8))
-    axes[0].plot(segment.time, segment.fit_rms * 1e3, color=COLOURS["markers"], lw=0.8)
+    _trace(axes[0], segment.time, segment.fit_rms * 1e3, color=COLOURS["markers"], lw=0.8)
     axes[0].set_ylabel("rigid-fit RMS [mm]")
-    axes[1].plot(t, np.degrees(err), color=COLOURS["imu"], lw=0.7)
+    _trace(axes[1], t, np.degrees(err), color=COLOURS["imu"], lw=0.7)
     axes[1].set_ylabel("|ω| gyro − optical [°/s]")
     axes[1].set_xlabel("time, optical clock [s]")
     for ax in axes:
@@ -652,13 +728,13 @@ def knee_angles(trial):
     t = trial
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(6.0, 4.6), gridspec_kw={"height_ratios": [2, 1]})
     ax, ax_err = axes
-    ax.plot(t.time, t.angles_imu[:, 0], color=COLOURS["imu"], label="IMUs (VQF, 6-D)")
-    ax.plot(t.time, t.angles_markers[:, 0], "--", color=COLOURS["markers"], label="markers")
+    _trace(ax, t.time, t.angles_imu[:, 0], color=COLOURS["imu"], label="IMUs (VQF, 6-D)")
+    _trace(ax, t.time, t.angles_markers[:, 0], "--", color=COLOURS["markers"], label="markers")
     ax.set_ylabel(f"{t.joint} {t.angle_names[0]} [°]")
     ax.legend(fontsize=7, loc="upper right")
     for k, style in zip(range(3), ("-", "--", ":")):
         err = np.where(t.used, t.angles_imu[:, k] - t.angles_markers[:, k], np.nan)
-        ax_err.plot(t.time, err, color="k", ls=style, lw=0.8, label=t.angle_names[k].replace("_", " "))
+        _trace(ax_err, t.time, err, color="k", ls=style, lw=0.8, label=t.angle_names[k].replace("_", " "))
     _shade_saturated(ax, t.time, t.saturated)
     _shade_saturated(ax_err, t.time, t.saturated)
     ax_err.set_ylabel("IMUs − markers [°]")

@@ -46,3 +46,75 @@ def test_save_is_byte_identical_on_rerun(tmp_path):
         paths = figures.save(fig, f"fig3a_run{run}", folder=tmp_path, formats=("png", "pdf", "svg"))
         digests.append([hashlib.sha256(p.read_bytes()).hexdigest() for p in paths])
     assert digests[0] == digests[1]
+
+
+def _png(fig) -> bytes:
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    return buffer.getvalue()
+
+
+def _long_trace(noise: float):
+    """400 s at 500 Hz (200 000 samples, 190 a pixel column of a 7-inch figure at 150 dpi): a
+    slow sine with white noise of ``noise``, a 1 s gap and a one-sample spike."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 400, 1 / 500)
+    y = np.sin(2 * np.pi * 0.05 * t) + rng.normal(scale=noise, size=t.size)
+    y[60000:60500] = np.nan
+    y[100000] = 3.0
+    return t, y
+
+
+def _drawn(t, y, plot):
+    import matplotlib.pyplot as plt
+
+    from imubio import publish
+
+    figures.apply_style()
+    fig, ax = plt.subplots(figsize=(7.0, 3.0))
+    plot(ax, t, y, lw=0.8)
+    return publish._pixels(_png(fig))
+
+
+def _full(ax, t, y, **kwargs):
+    return ax.plot(t, y, **kwargs)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_decimated_trace_looks_like_the_full_one(noise):
+    # The same figure drawn from all 200 000 samples and from the decimated ones (M4, four bins a
+    # pixel column); 472 500 pixels. A smooth line: anti-aliasing of the same curve through fewer
+    # vertices moves edge pixels by a few levels of 255; more than 25 only at the spike's foot,
+    # where the full line goes up and down two coincident segments (2 pixels seen; at most 10).
+    # A band of noise: anti-aliased coverage builds up where hundreds of segments overlap in one
+    # column, differently from a few, so single edge pixels move; at most 0.5 % of the pixels by
+    # more than 25 levels (seen 0.36 %). Stride decimation, below, fails the same check.
+    t, y = _long_trace(noise)
+    full, decimated = _drawn(t, y, _full), _drawn(t, y, figures._trace)
+    assert full.shape == decimated.shape
+    allowed = 10 if noise == 0 else 0.005 * full.shape[0] * full.shape[1]
+
+    def moved(image):
+        return int((np.abs(full - image).max(axis=2) > 25).sum())
+
+    assert moved(decimated) <= allowed, moved(decimated)
+    # every 50th sample (4000 of them, as many as M4 keeps) drops the spike: the check can fail
+    stride = _drawn(t, y, lambda ax, t, y, **kw: ax.plot(t[::50], y[::50], **kw))
+    assert moved(stride) > allowed
+
+
+def test_decimated_keeps_ends_extremes_and_gaps():
+    t, y = _long_trace(0.05)
+    keep = figures.decimated(t, y, columns=1000)
+    assert len(keep) < 0.03 * len(t)                   # 4 a bin at most, the gap's NaNs and edges
+    assert keep[0] == 0 and keep[-1] == len(t) - 1 and np.all(np.diff(keep) > 0)
+    assert 100000 in keep                               # the spike
+    assert set(range(59999, 60501)) <= set(keep)        # the gap and its two neighbours
+    assert np.nanmax(y[keep]) == np.nanmax(y) and np.nanmin(y[keep]) == np.nanmin(y)
+    short = figures.decimated(t[:4000], y[:4000], columns=1000)  # 4 a bin or fewer: untouched
+    assert np.array_equal(short, np.arange(4000))
