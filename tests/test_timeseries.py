@@ -54,3 +54,27 @@ def test_the_motion_chain_gives_its_headline_stage(tmp_path):
     np.testing.assert_allclose(table[[f"omega_B_optical_{a} [rad/s]" for a in "xyz"]].to_numpy(),
                                c.omega_ref_B["low-pass"])
     assert set(table["used"]) <= {0, 1}
+
+
+@pytest.mark.parametrize("extra", [{}, {"flag": [True, False, True, True]}, {"big": [10**12, 0, 1, 2]},
+                                   {"a,b": [1.0, 2.0, 3.0, 4.0]}])
+def test_write_csv_writes_the_bytes_pandas_writes(tmp_path, extra):
+    # the reference is pandas' own writer with the same format; the fast path must not differ
+    # by a byte (NaN empty, inf, -0, tiny and huge values, integers), and what it cannot write
+    # alike (bools, integers of 10 digits, a name to quote) goes to pandas
+    rng = np.random.default_rng(3)
+    table = pd.DataFrame({"time_s": [0.0, 0.002, 0.004, 0.006],
+                          "x [m/s^2]": [np.nan, -0.0, np.inf, -np.inf],
+                          "y [rad/s]": rng.normal(size=4) * [1e-300, 1e-5, 1e5, 1e300],
+                          "used": np.array([1, 0, 1, 1])} | extra)
+    timeseries.write_csv(table, tmp_path / "fast.csv")
+    table.to_csv(tmp_path / "pandas.csv", index=False, float_format="%.9g", lineterminator="\n")
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
+def test_write_csv_of_a_twin_trial_is_pandas(twin_result, tmp_path):
+    name = twin_result.trial_names[-1]  # the fast trial: saturated samples, NaN in the IMU's line
+    for table in (timeseries.imu_table(twin_result, name), timeseries.compared_table(twin_result, name)):
+        timeseries.write_csv(table, tmp_path / "fast.csv")
+        table.to_csv(tmp_path / "pandas.csv", index=False, float_format="%.9g", lineterminator="\n")
+        assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
