@@ -96,7 +96,17 @@ class ChainResult:
 
     def featured_trials(self, max_shown: int = 4) -> list[str]:
         """The trials a report shows in full: all when there are at most ``max_shown``, else
-        the one of median ω RMSE, the worst, and the one with most saturated samples."""
+        the one of median ω RMSE, the worst, and the one with most saturated samples.
+
+        Chosen once per result (a report asks several times; each choice computes every
+        trial's metrics): the result does not change after the chain.
+        """
+        memo = self.__dict__.setdefault("_featured", {})  # frozen dataclasses: no attribute set
+        if max_shown not in memo:
+            memo[max_shown] = self._choose_featured(max_shown)
+        return list(memo[max_shown])
+
+    def _choose_featured(self, max_shown: int) -> list[str]:
         names = self.trial_names
         if len(names) <= max_shown:
             return names

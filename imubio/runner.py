@@ -465,12 +465,13 @@ def default_jobs() -> int:
 
 
 # ------------------------------------------------------------------------ the chain, once a run
-def _shared_chain(study, work: Path, progress: bool) -> dict:
+def _shared_chain(study, work: Path, progress: bool) -> tuple[dict, object]:
     """Compute the chain on ``study`` (default: ``$IMUBIO_STUDY`` or the twin's) into ``work``
-    for the run's notebooks to share; the environment that points them at it.
+    for the run's notebooks to share: the environment that points them at it, and the result
+    (the run's own results use it as computed, not read back from the file).
 
-    A study the chain refuses gets no cache: the notebooks then meet the same bad input and
-    say where (notebook and cell).
+    A study the chain refuses gets no cache (``{}, None``): the notebooks then meet the same
+    bad input and say where (notebook and cell).
     """
     from imubio import chain_cache
     from imubio.study import load_study
@@ -479,22 +480,18 @@ def _shared_chain(study, work: Path, progress: bool) -> dict:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the notebooks show them
-            chain_cache.compute(load_study(os.environ.get("IMUBIO_STUDY")) if study is None else study,
-                                path, progress=progress)
+            result = chain_cache.compute(load_study(os.environ.get("IMUBIO_STUDY")) if study is None else study,
+                                         path, progress=progress)
     except ImubioError:
-        return {}
-    return {chain_cache.ENV: str(path)}
+        return {}, None
+    return {chain_cache.ENV: str(path)}, result
 
 
-def _chain_of(study, work: Path, shared: dict):
-    """The run's shared chain result when :func:`_shared_chain` stored one, else computed here."""
-    from imubio import chain_cache
+def _chain_of(study, shared_result):
+    """The run's shared chain result when :func:`_shared_chain` made one, else computed here."""
     from imubio import results as results_mod
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # kept in the result; the notebooks show them
-        result = chain_cache.load(study, work / ".chain.pickle") if shared else None
-    return result if result is not None else results_mod.run_pipeline(study)
+    return shared_result if shared_result is not None else results_mod.run_pipeline(study)
 
 
 # ------------------------------------------------------------------------ reproduce (in place)
@@ -535,13 +532,13 @@ def reproduce(folder: str | os.PathLike | None = None, jobs: int | None = None,
         work = work_folder(nb_folder)
         try:
             (work / "figures").mkdir()
-            shared = _shared_chain(study, work, progress)
+            shared, chain = _shared_chain(study, work, progress)
             env = {"IMUBIO_FIGURES": str(work / "figures"), **shared}
             summary = execute_all(
                 paths, lambda p: work / p.name, env=env,
                 parameters=None, cwd_for=lambda p: p.parent, jobs=jobs or default_jobs(),
                 progress=progress, desc="reproduce",
-                extra=lambda: results_mod.study_results(_chain_of(study, work, shared)))
+                extra=lambda: results_mod.study_results(_chain_of(study, chain)))
             (work / "results.json").write_text(results_mod.dumps(summary), encoding="utf-8")
             # a figure or embedded image that looks the same stays as it was (imubio.publish):
             # another CPU's rounding must not rewrite the checkout
@@ -636,13 +633,14 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
                 if study.characterisation_only:  # writes calibration.json, calibration_imucal.json
                     summary = results_mod.characterisation_results(study, work)
                     return summary, results_mod.trials_table(summary)
-                result = _chain_of(study, work, shared)
+                result = _chain_of(study, chain)
                 write_timeseries(result, work / "timeseries")  # every trial, sample by sample
                 summary = results_mod.study_results(result)
                 return summary, results_mod.trials_table(summary)
 
             # the chain once, shared by the notebooks (each would compute it again)
-            shared = _shared_chain(study, work, progress) if paths and not study.characterisation_only else {}
+            shared, chain = (_shared_chain(study, work, progress) if paths and not study.characterisation_only
+                             else ({}, None))
             if paths:
                 summary, table = execute_all(
                     paths, lambda p: work / p.name, env={"IMUBIO_FIGURES": str(work / "figures"), **formats, **shared},
