@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import interpolate
 
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, ImubioError
 from imubio.rotations import proper_rotation_svd
@@ -405,6 +404,8 @@ def fill_gaps(x: ArrayLike, fs: float, max_gap_s: float) -> NDArray[np.float64]:
         within = np.arange(lengths.sum()) - np.repeat(lengths.cumsum() - lengths, lengths)
         idx = np.repeat(starts[keep], lengths) + within
         if ok.sum() >= 3:
+            from scipy import interpolate  # on first use: see imubio.signals.Resampler
+
             X[idx, c] = interpolate.CubicSpline(t[ok], X[ok, c])(t[idx])
         else:
             X[idx, c] = np.interp(t[idx], t[ok], X[ok, c])

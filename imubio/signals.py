@@ -13,7 +13,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import interpolate, signal
 
 from imubio.errors import DegenerateInputError
 
@@ -62,6 +61,8 @@ def _design(fs: float, cutoff: float, order, two_pass_correction: bool) -> tuple
         # That is 1/2 at f = cutoff when tan(pi fd/fs) = tan(pi cutoff/fs) / (sqrt2 - 1)^(1/(2n)).
         c = (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
         design = fs / np.pi * np.arctan(np.tan(np.pi * cutoff / fs) / c)
+    from scipy import signal  # here: it brings scipy.stats, ~0.4 s of a kernel start that reads the shared chain
+
     sos = signal.butter(order, design, btype="low", fs=fs, output="sos")
     zi = signal.sosfilt_zi(sos)
     sos.setflags(write=False)
@@ -84,6 +85,8 @@ def _odd_extension(x: NDArray, pad: int) -> NDArray:
 
 def _two_passes(sos: NDArray, zi: NDArray, ext: NDArray) -> NDArray:
     """Forward and backward pass of ``sos`` over the extended signal ``ext`` (axis 0)."""
+    from scipy import signal  # on first use (see _design)
+
     if len(sos) == 1:  # one biquad (order <= 2): lfilter runs it about twice as fast as
         # sosfilt, the same recursion (direct form II transposed), equal to ~1e-15 relative
         b, a = sos[0, :3], sos[0, 3:]
@@ -376,6 +379,8 @@ class Resampler:
         groups: dict[bytes, list[int]] = {}
         for c in range(X.shape[1]):
             groups.setdefault(np.packbits(nanmask[:, c]).tobytes(), []).append(c)
+        from scipy import interpolate  # on first use, like scipy.signal (see _design)
+
         self.groups = []  # (columns, missing mask, evaluator or None when < 2 samples)
         for cols in groups.values():
             miss = nanmask[:, cols[0]]
@@ -463,6 +468,8 @@ def _xcorr_sums(x: ArrayLike, y: ArrayLike, maxlag: int) -> tuple[NDArray, NDArr
         yk, myk = Y[:, k], my[:, k].astype(float)
 
         def corr(yy, xx):  # z[j] = sum_t xx(t) yy(t + j - maxlag), t in the window
+            from scipy import signal  # on first use (see _design)
+
             return signal.correlate(yy, xx, mode="valid")
 
         cnt = np.rint(corr(myk, mw))
@@ -492,6 +499,8 @@ def _peak_lag(cov: NDArray, vx: NDArray, vy: NDArray, maxlag: int, fs: float, ma
             "the lag is larger than the window or the signals do not match. Widen max_lag_s."
         )
     # sub-sample peak: maximum of the cubic spline through the correlation values
+    from scipy import interpolate  # on first use (see Resampler)
+
     taus = np.arange(-maxlag, maxlag + 1, dtype=float)
     spl = interpolate.CubicSpline(taus, r)
     roots = spl.derivative().roots(extrapolate=False)
