@@ -1,12 +1,17 @@
-"""``imubio run`` against ``pipeline.run`` on a 40-trial study, and a cohort on 1 against 2 workers.
+"""``imubio run`` against ``pipeline.run`` on a 40- and a 200-trial study, and a cohort on 1
+against 2 workers.
 
-The 40-trial study is the twin's four sit-to-stand trials, each linked ten times under
-its own name (copies; no ground truth, so validation cells skip). Printed: the wall times side
-by side and their ratios. Run from anywhere: ``python benchmarks/bench_run.py``.
+The 40-trial study is the twin's four sit-to-stand trials, each copied ten times under its own
+name (no ground truth, so validation cells skip); the 200-trial one the same trials fifty times.
+Printed: the wall times side by side and their ratios, and per trial added from 40 to 200 the
+run's time against the chain's (a run's kernel starts are a fixed cost; the rest should grow as
+the chain does). Run from anywhere: ``python benchmarks/bench_run.py`` (``--no-cohort``: the
+studies only).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import sys
@@ -24,14 +29,15 @@ from imubio.twin import generate_cohort  # noqa: E402
 STEMS = ("sts_natural_1", "sts_natural_2", "sts_natural_3", "sts_fast_1")
 
 
-def forty_trials(folder: Path) -> Path:
+def forty_trials(folder: Path, copies: int = 10) -> Path:
+    """The twin's study with each sit-to-stand trial linked ``copies`` times (4 × copies trials)."""
     data = ROOT / "data"
     for p in data.glob("*.c3d"):
         shutil.copy(p, folder / p.name)
     names = []
-    for k in range(1, 11):
+    for k in range(1, copies + 1):
         for stem in STEMS:
-            names.append(f"{stem}_r{k:02d}.c3d")
+            names.append(f"{stem}_r{k:03d}.c3d")
             shutil.copy(data / f"{stem}.c3d", folder / names[-1])
     text = re.sub(r"ground_truth = .*\n", "", (data / "study.toml").read_text())
     text = re.sub(r"\[sit_to_stand\]\nfiles = \[.*\]",
@@ -46,17 +52,31 @@ def timed(fn):
     return time.perf_counter() - start
 
 
+def run_and_chain(tmp: Path, trials: int) -> tuple[float, float, object]:
+    """Wall times [s] of ``pipeline.run`` and of ``imubio run`` on a study of ``trials`` trials."""
+    (tmp / f"s{trials}").mkdir()
+    study_file = forty_trials(tmp / f"s{trials}", trials // len(STEMS))
+    study = load_study(study_file)
+    t_pipe = timed(lambda: results.run_pipeline(study))
+    t_run = timed(lambda: runner.run_study(study_file, tmp / f"run{trials}", progress=False))
+    return t_pipe, t_run, study
+
+
 def main() -> None:
     with tempfile.TemporaryDirectory(prefix="imubio-bench-") as tmp:
         tmp = Path(tmp)
-        (tmp / "s40").mkdir()
-        study_file = forty_trials(tmp / "s40")
-        study = load_study(study_file)
-        t_pipe = timed(lambda: results.run_pipeline(study))
-        t_run = timed(lambda: runner.run_study(study_file, tmp / "run40", progress=False))
+        t_pipe, t_run, study = run_and_chain(tmp, 40)
         print(f"40 trials: pipeline.run {t_pipe:.1f} s, imubio run {t_run:.1f} s "
               f"({len(runner.study_notebooks(study))} notebooks, {runner.default_jobs()} at once); "
               f"ratio run/pipeline = {t_run / t_pipe:.1f}x")
+        t_pipe200, t_run200, _ = run_and_chain(tmp, 200)
+        per_pipe, per_run = (t_pipe200 - t_pipe) / 160, (t_run200 - t_run) / 160
+        print(f"200 trials: pipeline.run {t_pipe200:.1f} s, imubio run {t_run200:.1f} s; per trial added "
+              f"(40 -> 200): pipeline.run {per_pipe * 1e3:.0f} ms, imubio run {per_run * 1e3:.0f} ms, "
+              f"ratio = {per_run / per_pipe:.2f}x")
+        print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        if "--no-cohort" in sys.argv[1:]:
+            return
 
         # Four twin subjects of the default cohort, each with its own study file and ground
         # truth (a cohort run records the goals in results.json rather than asserting them).

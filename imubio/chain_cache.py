@@ -75,6 +75,9 @@ def compute(study, path: str | os.PathLike, progress: bool = False) -> ChainResu
     shown = [(w.category, str(w.message), w.filename, w.lineno) for w in caught]
     for category, message, filename, lineno in shown:
         warnings.warn_explicit(message, category, filename, lineno)
+    # the tables every report asks for (metrics, trial figures, featured trials), computed once
+    # here and pickled with the result, rather than once in each notebook that reads it
+    result.featured_trials()
     with open(path, "wb") as f:
         pickle.dump({"key": study_key(study), "result": result, "warnings": shown}, f)
     return result

@@ -101,10 +101,17 @@ class ChainResult:
         Chosen once per result (a report asks several times; each choice computes every
         trial's metrics): the result does not change after the chain.
         """
-        memo = self.__dict__.setdefault("_featured", {})  # frozen dataclasses: no attribute set
-        if max_shown not in memo:
-            memo[max_shown] = self._choose_featured(max_shown)
-        return list(memo[max_shown])
+        return list(self._memo(("featured", max_shown), lambda: self._choose_featured(max_shown)))
+
+    def _memo(self, key, compute):
+        """``compute()`` once per result and ``key``: a result does not change after its chain,
+        and a report asks for its tables several times (each time over every trial). Kept in the
+        instance's ``__dict__`` (a frozen dataclass sets no attribute), so a pickled result (the
+        run's shared chain, :mod:`imubio.chain_cache`) carries what was computed."""
+        memo = self.__dict__.setdefault("_memo_values", {})
+        if key not in memo:
+            memo[key] = compute()
+        return memo[key]
 
     def _choose_featured(self, max_shown: int) -> list[str]:
         names = self.trial_names

@@ -26,6 +26,7 @@ writes files.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from dataclasses import dataclass
 from typing import ClassVar
@@ -505,7 +506,8 @@ class MotionStudyResult(ChainResult):
 
     def metrics(self) -> pd.DataFrame:
         """RMSE and r per trial, stage and axis (:meth:`MotionComparison.metric_rows`), one table."""
-        return pd.concat([c.metric_rows() for c in self.comparisons.values()], ignore_index=True)
+        return self._memo("metrics", lambda: pd.concat([c.metric_rows() for c in self.comparisons.values()],
+                                                       ignore_index=True)).copy()
 
     def stage_table(self) -> pd.DataFrame:
         """RMSE and r per trial and stage, one row each (:meth:`MotionComparison.metrics`)."""
@@ -514,6 +516,9 @@ class MotionStudyResult(ChainResult):
     def trial_figures(self) -> dict[str, dict]:
         """Per trial: the alignment (R_B_S, lags, its predicted error and split halves, gyro
         offset), the common low-pass, every stage's metrics and the headline figures."""
+        return copy.deepcopy(self._memo("trial_figures", self._trial_figures))
+
+    def _trial_figures(self) -> dict[str, dict]:
         table, out = self.stage_table(), {}
         for name, a in self.alignments.items():
             stages = {}

@@ -16,6 +16,7 @@ Nothing here writes files: results are returned to the caller.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from dataclasses import dataclass
 from typing import ClassVar
@@ -657,7 +658,8 @@ class StudyResult(ChainResult):
 
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per trial and axis (one row each; see ``TrialComparison.metrics``)."""
-        return pd.concat([c.metrics() for c in self.comparisons.values()], ignore_index=True)
+        return self._memo("metrics", lambda: pd.concat([c.metrics() for c in self.comparisons.values()],
+                                                       ignore_index=True)).copy()
 
     def pooled_metrics(self, *, min_coverage: float | None = None) -> pd.DataFrame:
         """RMSE and r over every trial and axis together (:func:`pooled_metrics`); with
@@ -671,8 +673,9 @@ class StudyResult(ChainResult):
 
     def trial_figures(self) -> dict[str, dict]:
         """Per trial: ``TrialComparison.figures`` and the gyro's delay (the study's) [s]."""
-        return {name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s, **motion.clock_figures(self.imu[name])}
-                for name, c in self.comparisons.items()}
+        return copy.deepcopy(self._memo("trial_figures", lambda: {
+            name: {**c.figures(), "delay_gyro_s": self.delay_gyro_s, **motion.clock_figures(self.imu[name])}
+            for name, c in self.comparisons.items()}))
 
     def R_B_S_of(self, name: str) -> np.ndarray:
         return self.segment_cal.R_B_S

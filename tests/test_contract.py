@@ -148,3 +148,23 @@ def test_no_import_circle_in_imubio():
 
     circles = [m for m in graph if reaches(m, m, set())]
     assert not circles, f"modules that import themselves back: {circles}"
+
+
+@pytest.mark.parametrize("kind", list(STUDIES))
+def test_tables_are_computed_once_and_callers_get_their_own_copy(chain_results, kind):
+    import dataclasses
+    import pickle
+
+    result = chain_results[kind]
+    metrics, figures = result.metrics(), result.trial_figures()
+    metrics.loc[:, "rmse"] = -1.0                      # a caller's edits stay with the caller
+    next(iter(figures.values()))["omega_B_rmse_deg_s"] = -1.0
+    assert (result.metrics()["rmse"] >= 0).all()
+    assert all(f["omega_B_rmse_deg_s"] >= 0 for f in result.trial_figures().values())
+    # the tables travel with a pickled result (the run's shared chain) and equal the originals
+    again = pickle.loads(pickle.dumps(result))
+    assert "metrics" in again.__dict__["_memo_values"]
+    assert again.metrics().equals(result.metrics()) and again.featured_trials() == result.featured_trials()
+    # a result made from this one by dataclasses.replace is another result: nothing carried over
+    other = dataclasses.replace(result, comparisons=dict(list(result.comparisons.items())[:1]))
+    assert set(other.metrics()["trial"]) == {result.trial_names[0]}
