@@ -299,3 +299,26 @@ def test_load_broad_missing_pose_or_column(tmp_path):
         load_broad(tmp_path / "t01_imu.h5")
     with pytest.raises(StudyError, match="no such BROAD file"):
         load_broad(tmp_path / "nothing.h5")
+
+
+def test_outlook_by_gravity_equals_one_outlook_per_model():
+    # the models share the filter pass; every array of every trial must equal the separate run's
+    import dataclasses
+
+    from imubio import orientation, pipeline
+    from imubio.study import load_study
+
+    result = pipeline.run(load_study())
+    both = orientation.outlook_by_gravity(result, ("rests", "constant"))
+    for gravity in ("rests", "constant"):
+        alone = orientation.outlook(result, gravity=gravity)
+        assert list(both[gravity]) == list(alone)
+        for name, trial in alone.items():
+            for field in dataclasses.fields(trial):
+                a, b = getattr(both[gravity][name], field.name), getattr(trial, field.name)
+                if isinstance(b, np.ndarray):
+                    np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(both[gravity][name].strapdown.p_E, trial.strapdown.p_E)
+    # the models differ where they should: the COM, not the orientation
+    name = result.trial_names[0]
+    assert not np.array_equal(both["rests"][name].com_imu_L, both["constant"][name].com_imu_L)

@@ -35,6 +35,7 @@ from imubio.orientation.strapdown import (
     Strapdown,
     level_frame,
     outlook,
+    outlook_by_gravity,
     outlook_table,
     outlook_trial,
     sagittal_inclination_deg,
@@ -48,5 +49,5 @@ __all__ = [
     "BroadTrial", "load_broad", "BROAD_FOLDER", "BROAD_TRIALS", "BROAD_PUBLISHED", "BROAD_MADGWICK_GAIN",
     "broad_estimates", "broad_scores", "broad_published",
     "up_in_segment", "sagittal_inclination_deg", "Strapdown", "strapdown_position", "level_frame",
-    "OutlookTrial", "outlook_trial", "outlook", "outlook_table",
+    "OutlookTrial", "outlook_trial", "outlook", "outlook_by_gravity", "outlook_table",
 ]

@@ -281,6 +281,12 @@ def outlook_trial(result, name: str, *, method: str = "vqf", gravity: str = "res
     method, gravity : str
         The orientation filter, and the gravity model of :func:`strapdown_position`.
     """
+    return _outlook_trials(result, name, method, (gravity,))[gravity]
+
+
+def _outlook_trials(result, name: str, method: str, gravities: tuple[str, ...]) -> dict[str, OutlookTrial]:
+    """:func:`outlook_trial` under each gravity model in ``gravities``: the file, the filter, the
+    inclinations and the heading once; the strapdown and the COM once a model."""
     from imubio.clocks import trial_imu
     from imubio.comparison import EDGE_S
     from imubio.rests import find_rests
@@ -308,27 +314,30 @@ def outlook_trial(result, name: str, *, method: str = "vqf", gravity: str = "res
     if len(rests) < 2:
         raise DegenerateInputError(f"trial {name!r}: the IMU shows {len(rests)} still stretch(es); "
                                    "strapdown needs one before the rise and one after (≥ 1 s each)")
-    sd = strapdown_position(f_S, q, raw.fs, rests[0], rests[-1], gravity=gravity)
-    win = sd.window
-    r_B = np.asarray(result.lever_arm_B, float)
-    com_E = sd.p_E + R_E_B[win] @ r_B - R_E_B[win.start] @ r_B
-    com_G = signals.resample(mk.time, mk.com_G, raw.time[win] - result.delay_accel_s)
-    com_L = (com_G - com_G[0]) @ level_frame(seg.up_G).T
-    # The 6-D heading is unknown: turn the IMU's horizontal path onto the markers' (2-D Procrustes).
-    ok = np.isfinite(com_L).all(axis=1)
-    a, b = com_E[ok, :2], com_L[ok, :2]
-    psi = float(np.arctan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum()))
-    c, s = np.cos(psi), np.sin(psi)
-    com_imu_L = com_E @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
     # Heading of the thigh, IMU against markers (both level frames), from the first rest on.
     q_L_B = rotations.quat_unwrap(rotations.quat_from_matrix(level_frame(seg.up_G) @ mk.R_G_B))
     q_L_B = signals.resample(mk.time, q_L_B, raw.time - result.delay_gyro_s)
     heading = np.unwrap(np.nan_to_num(error_angles(rotations.quat_from_matrix(R_E_B), q_L_B)["heading_signed"]))
     heading = np.where(np.isfinite(q_L_B).all(axis=1), heading, np.nan)
     drift = np.degrees(heading - np.nanmean(heading[rests[0]]))
-    return OutlookTrial(name, raw.time - result.delay_gyro_s, q, incl_imu, incl_mk, used,
-                        np.asarray(result.imu[name].saturated, bool), sd, com_imu_L, com_L,
-                        float(np.degrees(psi)), drift)
+    r_B = np.asarray(result.lever_arm_B, float)
+    out = {}
+    for gravity in gravities:  # only the strapdown and the COM depend on the gravity model
+        sd = strapdown_position(f_S, q, raw.fs, rests[0], rests[-1], gravity=gravity)
+        win = sd.window
+        com_E = sd.p_E + R_E_B[win] @ r_B - R_E_B[win.start] @ r_B
+        com_G = signals.resample(mk.time, mk.com_G, raw.time[win] - result.delay_accel_s)
+        com_L = (com_G - com_G[0]) @ level_frame(seg.up_G).T
+        # The 6-D heading is unknown: turn the IMU's horizontal path onto the markers' (2-D Procrustes).
+        ok = np.isfinite(com_L).all(axis=1)
+        a, b = com_E[ok, :2], com_L[ok, :2]
+        psi = float(np.arctan2((a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]).sum(), (a * b).sum()))
+        c, s = np.cos(psi), np.sin(psi)
+        com_imu_L = com_E @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+        out[gravity] = OutlookTrial(name, raw.time - result.delay_gyro_s, q, incl_imu, incl_mk, used,
+                                    np.asarray(result.imu[name].saturated, bool), sd, com_imu_L, com_L,
+                                    float(np.degrees(psi)), drift)
+    return out
 
 
 def outlook(result, *, method: str = "vqf", gravity: str = "rests") -> dict[str, OutlookTrial]:
@@ -345,6 +354,25 @@ def outlook(result, *, method: str = "vqf", gravity: str = "rests") -> dict[str,
     """
     return {rec.name: outlook_trial(result, rec.name, method=method, gravity=gravity)
             for rec in result.study.sit_to_stand}
+
+
+def outlook_by_gravity(result, gravities: tuple[str, ...] = ("rests", "constant"), *,
+                       method: str = "vqf") -> dict[str, dict[str, OutlookTrial]]:
+    """:func:`outlook` under each gravity model, keyed by model and then by trial: each trial's
+    file read and its filter run once for all the models (the trials equal :func:`outlook`'s).
+
+    Examples
+    --------
+    >>> from imubio import pipeline
+    >>> from imubio.study import load_study
+    >>> result = pipeline.run(load_study())
+    >>> both = outlook_by_gravity(result)
+    >>> both["constant"]["sts_natural_1"].metrics() == outlook(result, gravity="constant")["sts_natural_1"].metrics()
+    True
+    """
+    per_trial = {rec.name: _outlook_trials(result, rec.name, method, tuple(gravities))
+                 for rec in result.study.sit_to_stand}
+    return {g: {name: trials[g] for name, trials in per_trial.items()} for g in gravities}
 
 
 def outlook_table(trials: dict[str, OutlookTrial]) -> pd.DataFrame:
