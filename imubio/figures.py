@@ -339,8 +339,13 @@ def five_pose_gravity(segment_cal):
 def residual_analysis(residuals, cutoff_hz: float):
     """Winter's residual analysis (03): residual rms against cut-off, per trial [mm]."""
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
-    for name in residuals.columns:
-        ax.plot(residuals.index, residuals[name], lw=0.9, label=name)
+    many = len(residuals.columns) > 8  # a legend of every trial would not fit: thin lines, one entry
+    for k, name in enumerate(residuals.columns):
+        if many:
+            ax.plot(residuals.index, residuals[name], lw=0.5, color="0.45", alpha=0.6,
+                    label=f"{len(residuals.columns)} trials" if k == 0 else None)
+        else:
+            ax.plot(residuals.index, residuals[name], lw=0.9, label=name)
     ax.axvline(cutoff_hz, color="k", ls="--", lw=0.8, label=f"cut-off {cutoff_hz:.2f} Hz")
     ax.set_xlabel("cut-off frequency [Hz]")
     ax.set_ylabel("residual rms [mm]")
@@ -456,6 +461,52 @@ def fig3_all(result, show_trials=(), every_trial: bool = True) -> list[str]:
             (show if trial in show_trials else save)(fig, name)
             names.append(name)
     return names
+
+
+def trials_overview(result):
+    """Every trial of a study in one figure: the gyro's ω_B RMSE against the optical one, and
+    each system's peak |ω_B| (the headline figures, :data:`imubio.contract.TRIAL_KEYS`); the
+    featured trials (those a report draws in full) named, saturated trials marked.
+
+    One figure whatever the number of trials, so a run of many trials draws its per-trial
+    figures for the featured trials only and this one for all.
+
+    Parameters
+    ----------
+    result : imubio.contract.ChainResult — either chain's result
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    figures = result.trial_figures()
+    names = result.trial_names
+    featured = set(result.featured_trials())
+    x = np.arange(len(names))
+    rmse = np.array([figures[n]["omega_B_rmse_deg_s"] for n in names], float)
+    peak_imu = np.array([figures[n]["omega_B_peak_imu_deg_s"] for n in names], float)
+    peak_ref = np.array([figures[n]["omega_B_peak_markers_deg_s"] for n in names], float)
+    clipped = np.array([(figures[n]["saturated_samples"] or 0) > 0 for n in names])
+    fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.2))
+    axes[0].plot(x, rmse, "o", ms=3.5, color=COLOURS["imu"], label="trial")
+    axes[0].plot(x[clipped], rmse[clipped], "s", ms=7, mfc="none", color="#e67e22", label="gyro saturated")
+    axes[0].set_xlabel("trial (study order)")
+    axes[0].set_ylabel("ω_B RMSE, gyro − optical [°/s]")
+    axes[1].plot(peak_ref, peak_imu, "o", ms=3.5, color=COLOURS["markers"])
+    axes[1].plot(peak_ref[clipped], peak_imu[clipped], "s", ms=7, mfc="none", color="#e67e22")
+    span = [np.nanmin([peak_ref, peak_imu]), np.nanmax([peak_ref, peak_imu])]
+    axes[1].plot(span, span, color=COLOURS["truth"], lw=0.8, label="equal")
+    axes[1].set_xlabel("peak |ω_B|, optical [°/s]")
+    axes[1].set_ylabel("peak |ω_B|, gyro [°/s]")
+    for k, name in enumerate(names):
+        if name in featured:
+            axes[0].annotate(name, (x[k], rmse[k]), xytext=(3, 3), textcoords="offset points", fontsize=6.5)
+            axes[1].annotate(name, (peak_ref[k], peak_imu[k]), xytext=(3, -8), textcoords="offset points",
+                             fontsize=6.5)
+    handles = axes[0].lines[:2] + axes[1].lines[2:]
+    fig.legend(handles, [h.get_label() for h in handles], fontsize=7, ncol=3, loc="outside lower center")
+    fig.suptitle(f"All {len(names)} trials: gyro against the optical system (named: the trials drawn in full)")
+    return fig
 
 
 # =========================================================================================

@@ -118,3 +118,20 @@ def test_decimated_keeps_ends_extremes_and_gaps():
     assert np.nanmax(y[keep]) == np.nanmax(y) and np.nanmin(y[keep]) == np.nanmin(y)
     short = figures.decimated(t[:4000], y[:4000], columns=1000)  # 4 a bin or fewer: untouched
     assert np.array_equal(short, np.arange(4000))
+
+
+def test_trials_overview_draws_every_trial_once_and_names_the_featured():
+    from imubio.chain_cache import chain_result
+    from imubio.study import load_study
+
+    result = chain_result(load_study())
+    fig = figures.trials_overview(result)
+    rmse_ax, peak_ax = fig.axes
+    every, saturated = rmse_ax.lines[0], rmse_ax.lines[1]
+    assert len(every.get_xdata()) == len(result.trial_names)
+    expected = [result.trial_figures()[n]["omega_B_rmse_deg_s"] for n in result.trial_names]
+    np.testing.assert_array_equal(every.get_ydata(), expected)
+    # the twin's one fast trial clips the gyro; its four trials are all featured (≤ 4 shown)
+    assert len(saturated.get_xdata()) == 1
+    assert {t.get_text() for t in rmse_ax.texts} == set(result.featured_trials())
+    assert len(peak_ax.texts) == len(result.featured_trials())
