@@ -490,6 +490,7 @@ def trials_overview(result):
     fig, axes = plt.subplots(1, 2, figsize=(7.0, 3.2))
     axes[0].plot(x, rmse, "o", ms=3.5, color=COLOURS["imu"], label="trial")
     axes[0].plot(x[clipped], rmse[clipped], "s", ms=7, mfc="none", color="#e67e22", label="gyro saturated")
+    axes[0].xaxis.set_major_locator(plt.MaxNLocator(integer=True))
     axes[0].set_xlabel("trial (study order)")
     axes[0].set_ylabel("ω_B RMSE, gyro − optical [°/s]")
     axes[1].plot(peak_ref, peak_imu, "o", ms=3.5, color=COLOURS["markers"])
