@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+import resource
 import shutil
 import sys
 import tempfile
@@ -52,28 +53,44 @@ def timed(fn):
     return time.perf_counter() - start
 
 
-def run_and_chain(tmp: Path, trials: int) -> tuple[float, float, object]:
-    """Wall times [s] of ``pipeline.run`` and of ``imubio run`` on a study of ``trials`` trials."""
+def cpu_seconds() -> float:
+    """CPU time [s] of this process and of its finished children (a run's kernels)."""
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def timed_cpu(fn) -> tuple[float, float]:
+    """Wall and CPU time [s] of ``fn()``: on a machine other work shares, CPU time is swayed less."""
+    cpu = cpu_seconds()
+    wall = timed(fn)
+    return wall, cpu_seconds() - cpu
+
+
+def run_and_chain(tmp: Path, trials: int):
+    """Wall and CPU times [s] of ``pipeline.run`` and of ``imubio run`` on a study of ``trials`` trials."""
     (tmp / f"s{trials}").mkdir()
     study_file = forty_trials(tmp / f"s{trials}", trials // len(STEMS))
     study = load_study(study_file)
-    t_pipe = timed(lambda: results.run_pipeline(study))
-    t_run = timed(lambda: runner.run_study(study_file, tmp / f"run{trials}", progress=False))
-    return t_pipe, t_run, study
+    pipe = timed_cpu(lambda: results.run_pipeline(study))
+    run = timed_cpu(lambda: runner.run_study(study_file, tmp / f"run{trials}", progress=False))
+    return pipe, run, study
 
 
 def main() -> None:
     with tempfile.TemporaryDirectory(prefix="imubio-bench-") as tmp:
         tmp = Path(tmp)
-        t_pipe, t_run, study = run_and_chain(tmp, 40)
-        print(f"40 trials: pipeline.run {t_pipe:.1f} s, imubio run {t_run:.1f} s "
-              f"({len(runner.study_notebooks(study))} notebooks, {runner.default_jobs()} at once); "
-              f"ratio run/pipeline = {t_run / t_pipe:.1f}x")
-        t_pipe200, t_run200, _ = run_and_chain(tmp, 200)
-        per_pipe, per_run = (t_pipe200 - t_pipe) / 160, (t_run200 - t_run) / 160
-        print(f"200 trials: pipeline.run {t_pipe200:.1f} s, imubio run {t_run200:.1f} s; per trial added "
-              f"(40 -> 200): pipeline.run {per_pipe * 1e3:.0f} ms, imubio run {per_run * 1e3:.0f} ms, "
-              f"ratio = {per_run / per_pipe:.2f}x")
+        (p40, c40), (r40, rc40), study = run_and_chain(tmp, 40)
+        print(f"40 trials: pipeline.run {p40:.1f} s (CPU {c40:.1f} s), imubio run {r40:.1f} s (CPU {rc40:.1f} s, "
+              f"kernels included; {len(runner.study_notebooks(study))} notebooks, {runner.default_jobs()} at once); "
+              f"ratio run/pipeline = {r40 / p40:.1f}x (CPU {rc40 / c40:.1f}x)")
+        (p200, c200), (r200, rc200), _ = run_and_chain(tmp, 200)
+        per = {k: (b - a) / 160 for k, (a, b) in
+               {"pipe": (p40, p200), "run": (r40, r200), "pipe_cpu": (c40, c200), "run_cpu": (rc40, rc200)}.items()}
+        print(f"200 trials: pipeline.run {p200:.1f} s (CPU {c200:.1f} s), imubio run {r200:.1f} s (CPU {rc200:.1f} s); "
+              f"per trial added (40 -> 200): pipeline.run {per['pipe'] * 1e3:.0f} ms "
+              f"(CPU {per['pipe_cpu'] * 1e3:.0f}), "
+              f"imubio run {per['run'] * 1e3:.0f} ms (CPU {per['run_cpu'] * 1e3:.0f}); "
+              f"ratio = {per['run'] / per['pipe']:.2f}x (CPU {per['run_cpu'] / per['pipe_cpu']:.2f}x)")
         print(f"load average (1 min) at the end: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
         if "--no-cohort" in sys.argv[1:]:
             return
