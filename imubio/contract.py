@@ -115,7 +115,24 @@ class ChainResult:
 
     def featured_trials(self, max_shown: int = 4) -> list[str]:
         """The trials a report shows in full: all when there are at most ``max_shown``, else
-        the one of median ω RMSE, the worst, and the one with most saturated samples."""
+        the one of median ω RMSE, the worst, and the one with most saturated samples.
+
+        Chosen once per result (a report asks several times; each choice computes every
+        trial's metrics): the result does not change after the chain.
+        """
+        return list(self._memo(("featured", max_shown), lambda: self._choose_featured(max_shown)))
+
+    def _memo(self, key, compute):
+        """``compute()`` once per result and ``key``: a result does not change after its chain,
+        and a report asks for its tables several times (each time over every trial). Kept in the
+        instance's ``__dict__`` (a frozen dataclass sets no attribute), so a pickled result (the
+        run's shared chain, :mod:`imubio.chain_cache`) carries what was computed."""
+        memo = self.__dict__.setdefault("_memo_values", {})
+        if key not in memo:
+            memo[key] = compute()
+        return memo[key]
+
+    def _choose_featured(self, max_shown: int) -> list[str]:
         names = self.trial_names
         if len(names) <= max_shown:
             return names
