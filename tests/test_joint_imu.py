@@ -285,6 +285,15 @@ def test_gyro_rate_on_the_marker_samples_keeps_every_burst(imu_hz, marker_hz):
     assert time[still.stop - 1] == pytest.approx(4.0 - joint_imu.STILL_MARGIN_S, abs=2 / marker_hz)
 
 
+#: A lab's own names for the knee twin's markers and channels (left leg).
+_OTHER_LABELS = dict(
+    cluster_labels=("LTHA", "LTHB", "LTHC", "LTHD"), proximal_label="L_TROCH", lateral_distal_label="L_EPI_LAT",
+    medial_distal_label="L_EPI_MED", accel_labels=("acc1", "acc2", "acc3"), gyro_labels=("gyr1", "gyr2", "gyr3"),
+    shank_cluster_labels=("LSHA", "LSHB", "LSHC", "LSHD"),
+    shank_landmark_labels=("L_MAL_LAT", "L_MAL_MED", "L_TIB_LAT", "L_TIB_MED"),
+    shank_accel_labels=("s_acc1", "s_acc2", "s_acc3"), shank_gyro_labels=("s_gyr1", "s_gyr2", "s_gyr3"))
+
+
 @pytest.mark.parametrize("imu_hz, marker_hz, side", [(100, 50, "left"), (1000, 200, "right"), (2000, 250, "right")])
 def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, side, tmp_path):
     # a small knee twin at another lab's rates: the still start is found from the gyros (VQF's
@@ -297,8 +306,10 @@ def test_knee_at_other_rates_finds_its_still_start(imu_hz, marker_hz, side, tmp_
     # the filters' inclination adding up to 0.5° (1.3°, and the markers' 0.1-0.3° against the truth)
     from imubio.twin import TwinConfig, generate
 
+    # the left leg's lab names every marker and channel its own way (nothing may depend on the twin's)
+    labels = _OTHER_LABELS if side == "left" else {}
     generate(tmp_path, TwinConfig.small(shank=True, imu_rate=float(imu_hz), point_rate=float(marker_hz), side=side,
-                                        R_B_S_euler_deg=(10.0, 170.0, 0.0)), progress=False)
+                                        R_B_S_euler_deg=(10.0, 170.0, 0.0), **labels), progress=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         thigh, shank = (pipeline.run(load_study(tmp_path / n)) for n in ("study.toml", "study_shank.toml"))
