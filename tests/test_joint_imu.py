@@ -173,20 +173,23 @@ def test_joint_centre_is_one_point_of_the_subject_over_the_natural_rises(thigh, 
         assert reach[0] < np.linalg.norm(centres.mean(axis=0)) < reach[1], (attr, centres)
 
 
+class _Still:
+    """A chain's result whose gyros read zero throughout (a trial that does not move)."""
+
+    def __init__(self, result):
+        self._r = result
+
+    def __getattr__(self, attr):
+        return getattr(self._r, attr)
+
+    def imu_in_si(self, name):
+        t, fs, omega, f = self._r.imu_in_si(name)
+        return t, fs, np.zeros_like(omega), f
+
+
 def test_joint_centre_refuses_a_trial_that_does_not_move(thigh, shank):
-    class Still:
-        def __init__(self, result):
-            self._r = result
-
-        def __getattr__(self, attr):
-            return getattr(self._r, attr)
-
-        def imu_in_si(self, name):
-            t, fs, omega, f = self._r.imu_in_si(name)
-            return t, fs, np.zeros_like(omega), f
-
     with pytest.raises(DegenerateInputError, match="heading='joint_centre' finds the heading from the joint's"):
-        joint_imu.joint_centre(Still(thigh), Still(shank), _natural(thigh)[0])
+        joint_imu.joint_centre(_Still(thigh), _Still(shank), _natural(thigh)[0])
 
 
 def test_flexion_axis_points_to_the_right_in_both_segments(thigh, shank):
@@ -200,20 +203,9 @@ def test_flexion_axis_points_to_the_right_in_both_segments(thigh, shank):
 
 
 def test_flexion_axis_refuses_a_trial_that_does_not_move(thigh, shank):
-    class Still:
-        def __init__(self, result):
-            self._r = result
-
-        def __getattr__(self, attr):
-            return getattr(self._r, attr)
-
-        def imu_in_si(self, name):
-            t, fs, omega, f = self._r.imu_in_si(name)
-            return t, fs, np.zeros_like(omega), f
-
     name = _natural(thigh)[0]
     with pytest.raises(DegenerateInputError, match="flexion_axis"):
-        joint_imu.flexion_axis(Still(thigh), Still(shank), name)
+        joint_imu.flexion_axis(_Still(thigh), _Still(shank), name)
 
 
 def test_peak_flexion_bland_altman_across_trials(thigh, by_markers):
