@@ -408,7 +408,7 @@ def centre_heading(R_E1_S1: ArrayLike, f1_S1: ArrayLike, omega1_S1: ArrayLike, o
 
         R_E1_S1 (f₁ + K₁ o₁) = R_z(δ) R_E2_S2 (f₂ + K₂ o₂)      at every instant,
 
-and its horizontal part fixes δ: the joint's centre moves (forward and back in a sit-to-stand)
+    and its horizontal part fixes δ: the joint's centre moves (forward and back in a sit-to-stand)
     the same way seen from both. It assumes a joint with a fixed centre, not a hinge: the axial
     rotation a knee couples to its flexion costs it nothing. A constant horizontal offset b (in E₁)
     is fitted beside: a filter's constant tilt error leaks gravity (9.81 m/s² × the tilt) into the
