@@ -140,7 +140,8 @@ def check_target(out: Path, kind: str = "run", inputs=()) -> None:
     """Refuse an ``--out`` that ``imubio {kind}`` may not replace; return if it may.
 
     ``inputs``: the files the command reads (``Study.input_files``); none may lie in ``out``,
-    which is swapped in whole (a study made of an earlier export's files would lose them).
+    which is swapped in whole, even when it is the command's own earlier folder (a study made of
+    an earlier export's files would lose them).
 
     May be written: a folder that does not exist, an empty one, or one holding exactly
     the files its ``imubio_manifest.json`` lists (written by the same command), each
@@ -152,10 +153,6 @@ def check_target(out: Path, kind: str = "run", inputs=()) -> None:
 
     out = Path(out)
     resolved = out.resolve()
-    hit = sorted(str(p) for p in map(Path, inputs) if resolved in p.resolve().parents)
-    if hit:
-        raise RunError(f"--out {out}: the study's own files are there ({hit[0]}, ...); imubio {kind} "
-                       "writes into a folder of its own")
     for root in {PROJECT_ROOT, suite.PACKAGE.parent}:
         if resolved == root or root in resolved.parents and \
                 resolved.relative_to(root).parts[0] in ("notebooks", "figures", "data", "imubio"):
@@ -192,6 +189,11 @@ def check_target(out: Path, kind: str = "run", inputs=()) -> None:
             raise _refusal(out, kind, f"holds '{rel}', which imubio {kind} did not write")
         if file_sha256(path) != listed[rel]:
             raise _refusal(out, kind, f"holds '{rel}', which was changed after imubio {kind} wrote it")
+    # an earlier run's own folder, but a study reads files in it (made from a run's output)
+    hit = sorted(str(p) for p in map(Path, inputs) if resolved in p.resolve().parents)
+    if hit:
+        raise RunError(f"--out {out}: the study's own files are there ({hit[0]}, ...); imubio {kind} "
+                       "writes into a folder of its own")
 
 
 def swap_into_place(work: Path, out: Path, kind: str = "run") -> None:

@@ -241,7 +241,7 @@ def test_session_export_never_replaces_a_file_it_did_not_write(session, chains, 
     with pytest.raises(RunError, match="imubio export did not write"):
         export_session(session, tmp_path, chains=chains)
     assert (tmp_path / "notes.txt").read_text() == "mine"
-    with pytest.raises(RunError, match="study.s own files are there"):
+    with pytest.raises(RunError, match="inside the suite.s own notebooks/figures/data"):
         export_session(session, KNEE, chains=chains)
 
 

@@ -173,7 +173,7 @@ def test_export_refuses_a_folder_of_user_files(exported, tmp_path):
     with pytest.raises(RunError, match="imubio export did not write"):
         export_opensim(study, tmp_path, result=result)
     assert (tmp_path / "notes.txt").read_text() == "mine"
-    with pytest.raises(RunError, match="study.s own files are there"):
+    with pytest.raises(RunError, match="inside the suite.s own notebooks/figures/data"):
         export_opensim(study, DATA, result=result)
     # an earlier export is replaced as a whole
     again = export_opensim(study, out, result=result)

@@ -132,14 +132,21 @@ def test_run_refuses_a_folder_of_other_files(study, tmp_path):
     assert (tmp_path / "mine.txt").read_text() == "keep me"
 
 
-def test_run_refuses_an_out_that_holds_the_studys_own_files(study, tmp_path):
-    # a run is swapped in whole: an --out above the study's recordings would take them with it,
-    # even when that folder was an earlier run's (a study made of its exported files)
-    from imubio.study import load_study
+def test_run_refuses_an_earlier_run_whose_files_a_study_reads(study, tmp_path):
+    # a run is swapped in whole: an earlier run's folder whose files a study now reads (its time
+    # series, say) would take them with it; a folder of the user's own is refused as before
+    from imubio.run_folders import check_target, write_manifest
 
-    folder = Path(load_study(study).path).parent
-    before = sorted(p.name for p in folder.iterdir())
+    earlier = tmp_path / "earlier"
+    (earlier / "timeseries").mkdir(parents=True)
+    (earlier / "timeseries" / "trial_imu.csv").write_text("time_s\n0.0\n")
+    write_manifest(earlier, "run")
+    check_target(earlier, "run")  # the run's own folder, unchanged: may be replaced
     with pytest.raises(runner.RunError, match="the study's own files are there"):
+        check_target(earlier, "run", [earlier / "timeseries" / "trial_imu.csv"])
+    folder = Path(study).parent
+    before = sorted(p.name for p in folder.iterdir())
+    with pytest.raises(runner.RunError, match="did not write"):
         runner.run_study(study, folder, progress=False, notebooks=False)
     assert sorted(p.name for p in folder.iterdir()) == before
 
