@@ -72,6 +72,35 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 INJECTED_ID = "injected-parameters"
 
 
+def _defer_iri_grammar() -> None:
+    """Let ``rfc3987_syntax`` load when it is first used, not when nbformat is imported.
+
+    nbformat imports jsonschema, which imports ``rfc3987_syntax`` for its optional IRI format
+    check, and that compiles its lark grammars on import: 1.2-1.7 s of a run's start, for a
+    check nbformat's schema never makes. A stand-in module takes its place until then; its
+    one function (the only name jsonschema takes from it) imports the real module on first
+    call and hands over to it, so an IRI check, if any, is the same.
+    """
+    import importlib.util
+    import types
+
+    name = "rfc3987_syntax"
+    if name in sys.modules or "jsonschema" in sys.modules or importlib.util.find_spec(name) is None:
+        return
+    stand_in = types.ModuleType(name, "stand-in until first use (imubio.runner._defer_iri_grammar)")
+
+    def is_valid_syntax(term, value):
+        if sys.modules.get(name) is stand_in:
+            del sys.modules[name]
+        return importlib.import_module(name).is_valid_syntax(term, value)
+
+    stand_in.is_valid_syntax = is_valid_syntax
+    sys.modules[name] = stand_in
+
+
+_defer_iri_grammar()
+
+
 # ------------------------------------------------------------------------ notebooks
 def notebook_paths(folder: str | os.PathLike | None = None) -> list[Path]:
     """The suite's notebooks in reading order (their names start with a number)."""
@@ -241,11 +270,15 @@ def _wait(futures: list[Future], return_when) -> None:
             return
 
 
-def _start_threads(fn, items: list, jobs: int) -> list[Future]:
+def _start_threads(fn, items: list, jobs: int, *, setup=None, teardown=None,
+                   ready: threading.Event | None = None) -> list[Future]:
     """Run ``fn`` over ``items`` on ``jobs`` daemon threads; one ``Future`` an item, in order.
 
-    Daemon threads, unlike ``ThreadPoolExecutor``'s, never hold up the interpreter's exit
-    after a Ctrl-C, whatever a kernel connection is still waiting for.
+    Each thread calls ``setup()`` once before its first item (a pool kernel's start, which
+    may overlap other work: items are taken only once ``ready`` is set), then
+    ``fn(item, state)`` with what ``setup`` returned, and ``teardown(state)`` when no item is
+    left. Daemon threads, unlike ``ThreadPoolExecutor``'s, never hold up the interpreter's
+    exit after a Ctrl-C, whatever a kernel connection is still waiting for.
     """
     futures = [Future() for _ in items]
     todo = queue.SimpleQueue()
@@ -253,21 +286,170 @@ def _start_threads(fn, items: list, jobs: int) -> list[Future]:
         todo.put(pair)
 
     def worker():
-        while True:
-            try:
-                item, future = todo.get_nowait()
-            except queue.Empty:
-                return
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                future.set_result(fn(item))
-            except BaseException as err:  # noqa: BLE001 - handed to the waiting thread
-                future.set_exception(err)
+        state, error = None, None
+        try:
+            state = setup() if setup is not None else None
+        except BaseException as err:  # noqa: BLE001 - handed to the items' futures below
+            error = err
+        if ready is not None:
+            ready.wait()
+        try:
+            while True:
+                try:
+                    item, future = todo.get_nowait()
+                except queue.Empty:
+                    return
+                if not future.set_running_or_notify_cancel():
+                    continue
+                if error is not None:
+                    future.set_exception(error)
+                    continue
+                try:
+                    future.set_result(fn(item, state))
+                except BaseException as err:  # noqa: BLE001 - handed to the waiting thread
+                    future.set_exception(err)
+        finally:
+            if teardown is not None and state is not None:
+                with contextlib.suppress(Exception):
+                    teardown(state)
 
     for i in range(max(1, min(jobs, len(items)))):
         threading.Thread(target=worker, name=f"imubio-nb-{i}", daemon=True).start()
     return futures
+
+
+#: Run in a pool kernel once it has started: the imports every study notebook's first cell
+#: makes (numpy, pandas, matplotlib, the library), while the run computes its chain, and the
+#: state a fresh kernel has, for :func:`imubio.kernel_state.restore` before each later notebook.
+_KERNEL_WARM_UP = ("import imubio.report, imubio.kernel_state\nimubio.kernel_state.snapshot()\n"
+                   "imubio.kernel_state.restore()")
+_KERNEL_RESET = "import imubio.kernel_state\nimubio.kernel_state.restore({cwd!r})"
+
+
+class _PoolKernel:
+    """One kernel that executes notebooks in turn: started once, reset between notebooks.
+
+    Every notebook keeps its own imports and runs as in a fresh kernel (the modules already
+    imported aside): before each notebook but the first, the kernel closes its figures, puts
+    back the state it started with and empties its namespace, history and execution counter
+    (:mod:`imubio.kernel_state`). A kernel started for one notebook (:func:`execute`) is the
+    same with one notebook.
+    """
+
+    def __init__(self, cwd: Path, env: dict | None, kernels: _Kernels | None, timeout_s: int = 1800):
+        from jupyter_client.manager import AsyncKernelManager
+        from jupyter_core.utils import run_sync
+
+        self.timeout_s, self.kernels, self.used = timeout_s, kernels, False
+        kernel_env = {**os.environ, **(env or {})}
+        kernel_env.pop("PYDEVD_USE_FRAME_EVAL", None)
+        self._sockets = tempfile.TemporaryDirectory(prefix="imubio-kernel-")
+        # The async manager: its client waits for messages without blocking nbclient's loop, so
+        # nbclient's once-a-second check sees a kernel that died (a blocking client waits forever).
+        self.km = AsyncKernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(self._sockets.name) / "k"))
+        if kernels is not None:
+            kernels.add(self.km)
+        try:
+            # as nbclient starts one: its history in memory, not in the user's IPython profile
+            self.kc = run_sync(self._start)(kernel_env, cwd)
+        except BaseException:
+            self.close()
+            raise
+
+    async def _start(self, env: dict, cwd: Path):
+        await self.km.start_kernel(env=env, cwd=str(cwd), extra_arguments=["--HistoryManager.hist_file=:memory:"])
+        kc = self.km.client()
+        kc.start_channels()
+        await kc.wait_for_ready(timeout=60)
+        kc.allow_stdin = False
+        await self._quietly(kc, _KERNEL_WARM_UP)
+        return kc
+
+    async def _quietly(self, kc, code: str) -> None:
+        """Run ``code`` in the kernel, not stored (silent, no history: the counter stays); a kernel
+        that dies meanwhile is seen within a second, as nbclient sees it in a cell."""
+        from nbclient.exceptions import DeadKernelError
+
+        msg_id = kc.execute(code, silent=True, store_history=False)
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                reply = await kc.get_shell_msg(timeout=1)
+            except queue.Empty:
+                if not await self.km.is_alive():
+                    raise DeadKernelError("Kernel died") from None
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f"no reply within {self.timeout_s} s") from None
+                continue
+            if reply["parent_header"].get("msg_id") == msg_id:
+                break
+        if reply["content"]["status"] != "ok":
+            raise RunError(f"a run's kernel could not be prepared: {reply['content'].get('ename')}: "
+                           f"{reply['content'].get('evalue')}")
+
+    def run(self, nb, name: str, cwd: Path):
+        """Execute ``nb`` (a prepared copy) in this kernel, as :func:`execute` describes."""
+        from jupyter_core.utils import run_sync
+        from nbclient import NotebookClient
+        from nbclient.exceptions import CellExecutionError, DeadKernelError
+
+        client = NotebookClient(nb, km=self.km, timeout=self.timeout_s, kernel_name=KERNEL,
+                                record_timing=False, resources={"metadata": {"path": str(cwd)}})
+        client.kc = self.kc  # this kernel's client, kept from notebook to notebook
+        try:
+            if self.used:
+                run_sync(self._quietly)(self.kc, _KERNEL_RESET.format(cwd=str(cwd)))
+            self.used = True
+            client.execute()
+        except CellExecutionError as err:
+            raise RunError(_cell_failure(nb, name, err)) from None
+        except (DeadKernelError, RuntimeError, TimeoutError, queue.Empty) as err:
+            if self.kernels is not None and self.kernels.stopping:
+                raise RunInterrupted("interrupted") from None
+            raise RunError(f"notebook {name}: its kernel died ({type(err).__name__}: {err})") from None
+
+    def close(self) -> None:
+        """Stop the kernel (the client does not stop a kernel it was handed) and its sockets."""
+        from jupyter_core.utils import run_sync
+
+        if self.kernels is not None:
+            self.kernels.discard(self.km)
+        if getattr(self, "kc", None) is not None:
+            with contextlib.suppress(Exception):
+                self.kc.stop_channels()
+        if self.km.has_kernel:
+            with contextlib.suppress(Exception):
+                run_sync(self.km.shutdown_kernel)(now=False)
+        self._sockets.cleanup()
+
+
+def prepared(nb, parameters: dict | None = None):
+    """A copy of ``nb`` to execute: stored outputs cleared (none can pass for this run's), and
+    ``parameters`` injected after the cell tagged ``parameters`` (papermill's convention)."""
+    nb = copy.deepcopy(nb)
+    for cell in nb.cells:
+        if cell.cell_type == "code":
+            cell.outputs, cell.execution_count = [], None
+    if parameters:
+        from papermill.parameterize import parameterize_notebook
+
+        nb.metadata.setdefault("papermill", {})
+        for cell in nb.cells:  # papermill reads every cell's tags
+            cell.metadata.setdefault("tags", [])
+        nb = parameterize_notebook(nb, parameters, kernel_name=KERNEL, language="python")
+        nb.metadata.pop("papermill", None)
+        for cell in nb.cells:
+            if not cell.metadata.get("tags"):
+                cell.metadata.pop("tags", None)
+            if "injected-parameters" in cell.metadata.get("tags", []):
+                cell.id = INJECTED_ID  # papermill draws a random id: one a run keeps the file stable
+    return nb
+
+
+def _finished(nb):
+    _clean_metadata(nb)
+    coalesce_streams(nb)
+    return nb
 
 
 def execute(nb, name: str, cwd: Path, env: dict | None = None, parameters: dict | None = None,
@@ -291,57 +473,16 @@ def execute(nb, name: str, cwd: Path, env: dict | None = None, parameters: dict 
     Raises
     ------
     RunError
-        A cell raised: one paragraph naming the notebook, the cell and the error.
+        A cell raised: one paragraph naming the notebook, the cell and the error; or the
+        kernel died (named with the notebook).
     """
-    from jupyter_client.manager import AsyncKernelManager
-    from jupyter_core.utils import run_sync
-    from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError, DeadKernelError
-
-    nb = copy.deepcopy(nb)
-    for cell in nb.cells:
-        if cell.cell_type == "code":
-            cell.outputs, cell.execution_count = [], None
-    if parameters:
-        from papermill.parameterize import parameterize_notebook
-
-        nb.metadata.setdefault("papermill", {})
-        for cell in nb.cells:  # papermill reads every cell's tags
-            cell.metadata.setdefault("tags", [])
-        nb = parameterize_notebook(nb, parameters, kernel_name=KERNEL, language="python")
-        nb.metadata.pop("papermill", None)
-        for cell in nb.cells:
-            if not cell.metadata.get("tags"):
-                cell.metadata.pop("tags", None)
-            if "injected-parameters" in cell.metadata.get("tags", []):
-                cell.id = INJECTED_ID  # papermill draws a random id: one a run keeps the file stable
-    kernel_env = {**os.environ, **(env or {})}
-    kernel_env.pop("PYDEVD_USE_FRAME_EVAL", None)
-    with tempfile.TemporaryDirectory(prefix="imubio-kernel-") as sockets:
-        # The async manager: its client waits for messages without blocking nbclient's loop, so
-        # nbclient's once-a-second check sees a kernel that died (a blocking client waits forever).
-        km = AsyncKernelManager(kernel_name=KERNEL, transport="ipc", ip=str(Path(sockets) / "k"))
-        client = NotebookClient(nb, km=km, timeout=timeout_s, kernel_name=KERNEL,
-                                record_timing=False, resources={"metadata": {"path": str(cwd)}})
-        if kernels is not None:
-            kernels.add(km)
-        try:
-            client.execute(env=kernel_env, cwd=str(cwd))
-        except CellExecutionError as err:
-            raise RunError(_cell_failure(nb, name, err)) from None
-        except (DeadKernelError, RuntimeError) as err:
-            if kernels is not None and kernels.stopping:
-                raise RunInterrupted("interrupted") from None
-            raise RunError(f"notebook {name}: its kernel died ({type(err).__name__}: {err})") from None
-        finally:
-            if kernels is not None:
-                kernels.discard(km)
-            if km.has_kernel:  # the client does not stop a kernel it was handed
-                with contextlib.suppress(Exception):
-                    run_sync(km.shutdown_kernel)(now=False)
-    _clean_metadata(nb)
-    coalesce_streams(nb)
-    return nb
+    nb = prepared(nb, parameters)
+    kernel = _PoolKernel(cwd, env, kernels, timeout_s)
+    try:
+        kernel.run(nb, name, cwd)
+    finally:
+        kernel.close()
+    return _finished(nb)
 
 
 def coalesce_streams(nb) -> None:
@@ -365,43 +506,61 @@ def _progress(total: int, desc: str, enabled: bool):
 
 def execute_all(paths: list[Path], out_for, *, env: dict, parameters: dict | None, cwd_for,
                 jobs: int = 1, progress: bool = True, html: bool = False, desc: str = "notebooks",
-                extra=None):
-    """Execute ``paths`` (up to ``jobs`` at once), writing each to ``out_for(path)``.
+                prepare=None, extra=None):
+    """Execute ``paths`` in turn in a pool of up to ``jobs`` kernels, writing each to ``out_for(path)``.
 
-    ``extra``, if given, is called in this thread while the notebooks run (the run's own
-    computation of results). Stops at the first failure; on Ctrl-C every kernel is stopped.
-    Returns what ``extra`` returned.
+    Each kernel starts at once and executes one notebook after another, reset in between
+    (:class:`_PoolKernel`): a run pays for a kernel's start and first imports once per kernel,
+    not once per notebook. ``prepare``, if given, is called in this thread while the kernels
+    start (the run's shared chain), and no notebook starts before it returns; ``extra``, if
+    given, is called in this thread while the notebooks run (the run's own computation of
+    results). Stops at the first failure; on Ctrl-C every kernel is stopped. Returns what
+    ``extra`` returned.
     """
     import nbformat
 
     kernels = _Kernels()
     bar = _progress(len(paths), desc, progress)
+    ready = threading.Event()
+    exporter = _HtmlCopies() if html else None
 
-    def one(path: Path):
+    def one(path: Path, kernel: _PoolKernel):
         try:
-            _one(path)
+            _one(path, kernel)
         except ImubioError:
             raise
         except Exception as err:  # not a cell's error: say which notebook, in one line
             raise RunError(f"notebook {path.name} could not be run: {type(err).__name__}: {err}") from None
 
-    def _one(path: Path):
+    def _one(path: Path, kernel: _PoolKernel):
         start = time.perf_counter()
-        nb = execute(nbformat.read(path, as_version=4), path.name, cwd_for(path), env=env,
-                     parameters=parameters, kernels=kernels)
+        nb = prepared(nbformat.read(path, as_version=4), parameters)
+        kernel.run(nb, path.name, cwd_for(path))
+        nb = _finished(nb)
         out = out_for(path)
         nbformat.write(nb, out)
-        if html:
-            write_html(nb, out.with_suffix(".html"))
+        if exporter is not None:
+            exporter.write(nb, out.with_suffix(".html"))
         bar.write(f"  {path.name}: done in {time.perf_counter() - start:.1f} s", file=sys.stderr) \
             if progress else None
         bar.update(1)
 
+    first = cwd_for(paths[0]) if paths else Path.cwd()
     futures = []
     try:
         # The later notebooks of the chain do the most work: start them first, so that the
         # last one to finish is a short one (the order of the outputs does not depend on it).
-        futures = _start_threads(one, sorted(paths, reverse=True), jobs)
+        futures = _start_threads(one, sorted(paths, reverse=True), jobs, ready=ready,
+                                 setup=lambda: _PoolKernel(first, env, kernels), teardown=_PoolKernel.close)
+        try:
+            if prepare is not None:
+                prepare()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
+        finally:
+            ready.set()
         extra_result = extra_error = None
         try:
             extra_result = extra() if extra is not None else None
@@ -452,10 +611,26 @@ def notebook_warnings(nb) -> list[str]:
 
 def write_html(nb, path: Path) -> None:
     """An HTML copy of an executed notebook (figures embedded), for sharing."""
-    from nbconvert import HTMLExporter
+    _HtmlCopies().write(nb, path)
 
-    body, _ = HTMLExporter().from_notebook_node(nb)
-    path.write_text(body, encoding="utf-8")
+
+class _HtmlCopies:
+    """HTML copies of a run's notebooks by one exporter: its templates are compiled on the first
+    copy (0.5 s of a copy's 0.8 s), then reused; one copy at a time (an exporter keeps state
+    while it renders)."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._exporter = None
+
+    def write(self, nb, path: Path) -> None:
+        with self._lock:
+            if self._exporter is None:
+                from nbconvert import HTMLExporter
+
+                self._exporter = HTMLExporter()
+            body, _ = self._exporter.from_notebook_node(nb)
+        path.write_text(body, encoding="utf-8")
 
 
 def default_jobs() -> int:
@@ -465,26 +640,29 @@ def default_jobs() -> int:
 
 
 # ------------------------------------------------------------------------ the chain, once a run
-def _shared_chain(study, work: Path, progress: bool) -> tuple[dict, object]:
-    """Compute the chain on ``study`` (default: ``$IMUBIO_STUDY`` or the twin's) into ``work``
-    for the run's notebooks to share: the environment that points them at it, and the result
-    (the run's own results use it as computed, not read back from the file).
+def _chain_env(work: Path) -> dict:
+    """The environment that points a run's notebooks at its shared chain (:func:`_shared_chain`)."""
+    from imubio import chain_cache
 
-    A study the chain refuses gets no cache (``{}, None``): the notebooks then meet the same
-    bad input and say where (notebook and cell).
+    return {chain_cache.ENV: str(work / ".chain.pickle")}
+
+
+def _shared_chain(study, work: Path, progress: bool):
+    """Compute the chain on ``study`` into ``work`` (the file :func:`_chain_env` names) for the
+    run's notebooks to share, and return the result (the run's own results use it as computed,
+    not read back from the file).
+
+    A study the chain refuses gets no file (None): the notebooks then meet the same bad input
+    and say where (notebook and cell).
     """
     from imubio import chain_cache
-    from imubio.study import load_study
 
-    path = work / ".chain.pickle"
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the notebooks show them
-            result = chain_cache.compute(load_study(os.environ.get("IMUBIO_STUDY")) if study is None else study,
-                                         path, progress=progress)
+            return chain_cache.compute(study, _chain_env(work)[chain_cache.ENV], progress=progress)
     except ImubioError:
-        return {}, None
-    return {chain_cache.ENV: str(path)}, result
+        return None
 
 
 def _chain_of(study, shared_result):
@@ -532,13 +710,15 @@ def reproduce(folder: str | os.PathLike | None = None, jobs: int | None = None,
         work = work_folder(nb_folder)
         try:
             (work / "figures").mkdir()
-            shared, chain = _shared_chain(study, work, progress)
-            env = {"IMUBIO_FIGURES": str(work / "figures"), **shared}
+            shared = {}  # the chain, computed while the kernels start
+
+            env = {"IMUBIO_FIGURES": str(work / "figures"), **_chain_env(work)}
             summary = execute_all(
                 paths, lambda p: work / p.name, env=env,
                 parameters=None, cwd_for=lambda p: p.parent, jobs=jobs or default_jobs(),
                 progress=progress, desc="reproduce",
-                extra=lambda: results_mod.study_results(_chain_of(study, chain)))
+                prepare=lambda: shared.update(chain=_shared_chain(study, work, progress)),
+                extra=lambda: results_mod.study_results(_chain_of(study, shared["chain"])))
             (work / "results.json").write_text(results_mod.dumps(summary), encoding="utf-8")
             # a figure or embedded image that looks the same stays as it was (imubio.publish):
             # another CPU's rounding must not rewrite the checkout
@@ -633,17 +813,25 @@ def run_study(study_path: str | os.PathLike, out: str | os.PathLike, *, jobs: in
                 if study.characterisation_only:  # writes calibration.json, calibration_imucal.json
                     summary = results_mod.characterisation_results(study, work)
                     return summary, results_mod.trials_table(summary)
-                result = _chain_of(study, chain)
+                result = _chain_of(study, shared["chain"])
                 write_timeseries(result, work / "timeseries")  # every trial, sample by sample
                 summary = results_mod.study_results(result)
                 return summary, results_mod.trials_table(summary)
 
-            # the chain once, shared by the notebooks (each would compute it again)
-            shared, chain = (_shared_chain(study, work, progress) if paths and not study.characterisation_only
-                             else ({}, None))
+            # the chain once, shared by the notebooks (each would compute it again), computed
+            # while the kernels start
+            sharing = paths and not study.characterisation_only
+            shared = {"chain": None}
+
+            def prepare():
+                if sharing:
+                    shared["chain"] = _shared_chain(study, work, progress)
+
             if paths:
                 summary, table = execute_all(
-                    paths, lambda p: work / p.name, env={"IMUBIO_FIGURES": str(work / "figures"), **formats, **shared},
+                    paths, lambda p: work / p.name,
+                    env={"IMUBIO_FIGURES": str(work / "figures"), **formats, **(_chain_env(work) if sharing else {})},
+                    prepare=prepare,
                     parameters={"study_path": str(study_file), "assert_goals": assert_goals,
                                 "trial_figures": trial_figures, "suite_demos": False},
                     cwd_for=lambda p: p.parent,

@@ -266,6 +266,90 @@ def test_a_kernel_that_dies_is_a_run_error_not_a_hang(tmp_path):
     assert "dies.ipynb: its kernel died" in str(outcome["error"])
 
 
+def _text_outputs(nb) -> list:
+    """Each code cell's execution count and text outputs (streams, plain-text results, errors)."""
+    def text(out):
+        if out.output_type == "stream":
+            return out.name, out.text
+        if out.output_type == "error":
+            return "error", out.ename, out.evalue
+        return out.output_type, out.get("data", {}).get("text/plain"), out.get("execution_count")
+    return [(c.execution_count, [text(o) for o in c.outputs]) for c in nb.cells if c.cell_type == "code"]
+
+
+def test_a_reused_kernel_runs_a_notebook_as_a_fresh_one_does(tmp_path):
+    """A run's pool kernel executes notebooks in turn: the second sees none of what the first left
+    (names, a warning already shown from the same place, filters, figures, rcParams, NumPy's
+    print options, the environment, the working folder, the execution counter) and prints what
+    it prints in a fresh kernel."""
+    (tmp_path / "elsewhere").mkdir()
+    first = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell(
+        "import os, warnings\nimport numpy as np, matplotlib, matplotlib.pyplot as plt\n"
+        "left = 1\nnp.mean([])\nwarnings.simplefilter('ignore')\nos.environ['IMUBIO_LEFT'] = 'yes'\n"
+        "os.chdir('elsewhere')\nnp.set_printoptions(precision=2)\nmatplotlib.rcParams['lines.linewidth'] = 7\n"
+        "plt.figure()\n2 + 2")])
+    second = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_code_cell("import os, warnings\nimport numpy as np, matplotlib, matplotlib.pyplot as plt\n"
+                                  "np.mean([])  # warns, as it did in the first notebook"),
+        nbformat.v4.new_code_cell("here = os.path.basename(os.getcwd())\n"
+                                  "print('left' in globals(), os.environ.get('IMUBIO_LEFT'), here)\n"
+                                  "print(np.array([1 / 3]), matplotlib.rcParams['lines.linewidth'], plt.get_fignums())\n"  # noqa: E501
+                                  "print(len(In), [k for k in globals() if k.startswith('_i') and k[2:].isdigit()])\n"
+                                  "1 + 1")])
+    kernel = runner._PoolKernel(tmp_path, None, None)
+    try:
+        reused = [runner.prepared(nb) for nb in (first, second)]
+        for nb, name in zip(reused, ("first.ipynb", "second.ipynb"), strict=True):
+            kernel.run(nb, name, tmp_path)
+    finally:
+        kernel.close()
+    fresh = runner.execute(second, "second.ipynb", tmp_path)
+    again = _text_outputs(runner._finished(reused[1]))
+    assert again == _text_outputs(fresh)
+    assert "Mean of empty slice" in again[0][1][0][1]  # the warning is shown in both
+    assert again[1][1][0][1] == f"False None {tmp_path.name}\n[0.33333333] 1.5 []\n3 ['_i1', '_i2']\n"
+    assert [count for count, _ in again] == [1, 2]  # no count left over from the first notebook
+
+
+def test_a_pool_kernel_that_dies_names_the_notebook(tmp_path):
+    """A pool kernel that dies in a notebook, or between two (killed from outside), ends the
+    run with the notebook it was to run named, not a hang."""
+    ok = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("print('fine')")])
+    dies = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import os\nos._exit(3)")])
+    kernel = runner._PoolKernel(tmp_path, None, None, timeout_s=600)
+    try:
+        kernel.run(runner.prepared(ok), "ok.ipynb", tmp_path)
+        with pytest.raises(runner.RunError, match="dies.ipynb: its kernel died"):
+            kernel.run(runner.prepared(dies), "dies.ipynb", tmp_path)
+    finally:
+        kernel.close()
+    kernel = runner._PoolKernel(tmp_path, None, None, timeout_s=600)
+    try:
+        kernel.run(runner.prepared(ok), "ok.ipynb", tmp_path)
+        kernel.km.provisioner.process.kill()
+        with pytest.raises(runner.RunError, match="next.ipynb: its kernel died"):
+            kernel.run(runner.prepared(ok), "next.ipynb", tmp_path)
+    finally:
+        kernel.close()
+
+
+@pytest.mark.slow
+def test_suite_notebooks_in_a_reused_kernel_print_what_a_fresh_one_does(tmp_path):
+    """Notebook 02 executed after 01 in one pool kernel, against 02 in a fresh kernel, on the
+    twin's study: the same text outputs (every number printed, every table)."""
+    paths = {p.name[:2]: p for p in runner.notebook_paths()}
+    env = {"IMUBIO_FIGURES": str(tmp_path)}
+    kernel = runner._PoolKernel(paths["02"].parent, env, None)
+    try:
+        reused = [runner.prepared(nbformat.read(paths[k], as_version=4)) for k in ("01", "02")]
+        for nb, k in zip(reused, ("01", "02"), strict=True):
+            kernel.run(nb, paths[k].name, paths[k].parent)
+    finally:
+        kernel.close()
+    fresh = runner.execute(nbformat.read(paths["02"], as_version=4), paths["02"].name, paths["02"].parent, env=env)
+    assert _text_outputs(runner._finished(reused[1])) == _text_outputs(fresh)
+
+
 def test_a_failed_cell_is_named_as_a_reader_knows_it():
     # by its first comment, else the heading above it, never by "import pandas as pd"
     err = type("CellError", (Exception,), {"ename": "ValueError", "evalue": "bad"})()
