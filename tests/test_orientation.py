@@ -323,3 +323,10 @@ def test_outlook_by_gravity_equals_one_outlook_per_model():
     # the models differ where they should: the COM, not the orientation
     name = result.trial_names[0]
     assert not np.array_equal(both["rests"][name].com_imu_L, both["constant"][name].com_imu_L)
+    # a few trials (a report's featured ones): those only, in the study's order, the same arrays
+    some = orientation.outlook_by_gravity(result, ("rests",), trials=result.trial_names[:0:-2])
+    assert list(some["rests"]) == result.trial_names[1::2]
+    for name, trial in some["rests"].items():
+        np.testing.assert_array_equal(trial.strapdown.p_E, both["rests"][name].strapdown.p_E)
+    with pytest.raises(StudyError, match="no sit-to-stand trial 'nope' in the study; it has sts_natural_1"):
+        orientation.outlook_by_gravity(result, trials=["nope"])

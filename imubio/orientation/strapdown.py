@@ -358,9 +358,11 @@ def outlook(result, *, method: str = "vqf", gravity: str = "rests") -> dict[str,
 
 
 def outlook_by_gravity(result, gravities: tuple[str, ...] = ("rests", "constant"), *,
-                       method: str = "vqf") -> dict[str, dict[str, OutlookTrial]]:
+                       method: str = "vqf", trials: list[str] | None = None) -> dict[str, dict[str, OutlookTrial]]:
     """:func:`outlook` under each gravity model, keyed by model and then by trial: each trial's
     file read and its filter run once for all the models (the trials equal :func:`outlook`'s).
+    ``trials`` (names, in the study's order) limits it to those, e.g. the trials a report
+    shows (``result.featured_trials()``); default every sit-to-stand trial.
 
     Examples
     --------
@@ -371,8 +373,13 @@ def outlook_by_gravity(result, gravities: tuple[str, ...] = ("rests", "constant"
     >>> both["constant"]["sts_natural_1"].metrics() == outlook(result, gravity="constant")["sts_natural_1"].metrics()
     True
     """
-    per_trial = {rec.name: _outlook_trials(result, rec.name, method, tuple(gravities))
-                 for rec in result.study.sit_to_stand}
+    names = [rec.name for rec in result.study.sit_to_stand]
+    unknown = sorted(set(trials or ()) - set(names))
+    if unknown:
+        raise StudyError(f"no sit-to-stand trial {', '.join(map(repr, unknown))} in the study; "
+                         f"it has {', '.join(names)}")
+    per_trial = {name: _outlook_trials(result, name, method, tuple(gravities))
+                 for name in names if trials is None or name in trials}
     return {g: {name: trials[g] for name, trials in per_trial.items()} for g in gravities}
 
 
