@@ -32,6 +32,7 @@ white, −1 flicker, −2 random walk of the rate) is the fitted model's dominan
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import allantools
 import numpy as np
@@ -127,8 +128,14 @@ def _alpha_from_model(tau: np.ndarray, coef: np.ndarray) -> np.ndarray:
 
 
 def _edf(alpha: np.ndarray, m: np.ndarray, n: int) -> np.ndarray:
-    return np.array([allantools.edf_greenhall(alpha=int(al), d=2, m=int(mm), N=n, overlapping=True,
-                                              modified=False) for al, mm in zip(alpha, m, strict=True)])
+    return np.array([_edf_greenhall(int(al), int(mm), n) for al, mm in zip(alpha, m, strict=True)])
+
+
+@lru_cache(maxsize=4096)
+def _edf_greenhall(alpha: int, m: int, n: int) -> float:
+    """allantools' Greenhall EDF (pure Python, ~1 ms a call): a function of (α, m, N) alone, the same
+    for the six channels of one recording at most τ, so computed once for each."""
+    return allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n, overlapping=True, modified=False)
 
 
 def allan_deviation(rate, fs: float, *, per_decade: int = 8, max_fraction: float = 0.2,
