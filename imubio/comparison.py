@@ -93,6 +93,10 @@ class TrialComparison:
 
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per axis: ω in °/s, specific force in m/s²."""
+        return pd.DataFrame(self.metric_rows())
+
+    def metric_rows(self) -> list[dict]:
+        """:meth:`metrics` as its rows (a study's table is made once from every trial's rows)."""
         rows = []
         for quantity, a, b, unit in self.pairs():
             for k, axis in enumerate("xyz"):
@@ -101,7 +105,7 @@ class TrialComparison:
                              "rmse": float(metrics.rmse(a[:, k], b[:, k])),
                              "r": float(metrics.pearson_r(a[:, k], b[:, k])),
                              "n": int(np.isfinite(a[:, k] - b[:, k]).sum())})
-        return pd.DataFrame(rows)
+        return rows
 
     def figures(self) -> dict:
         """The trial's figures in ``results.json``: the four pooled metrics, saturated and
@@ -111,9 +115,10 @@ class TrialComparison:
                "f_com_B_rmse_m_s2": pooled.loc["f_com_B", "rmse"], "f_com_B_r": pooled.loc["f_com_B", "r"],
                "samples_compared": int(pooled.loc["omega_B", "n"] // 3),
                "saturated_samples": int(self.saturated.sum()), "excluded_samples": int(self.excluded.sum())}
-        per_axis = self.metrics().set_index(["quantity", "axis"])["rmse"]
-        out["omega_B_rmse_xyz_deg_s"] = [per_axis["omega_B", a] for a in "xyz"]
-        out["f_com_B_rmse_xyz_m_s2"] = [per_axis["f_com_B", a] for a in "xyz"]
+        # each axis's RMSE as metrics() computes it, without its table and correlations
+        per_axis = {q: [float(metrics.rmse(a[:, k], b[:, k])) for k in range(3)] for q, a, b, _ in self.pairs()}
+        out["omega_B_rmse_xyz_deg_s"] = per_axis["omega_B"]
+        out["f_com_B_rmse_xyz_m_s2"] = per_axis["f_com_B"]
         # Peak |ω_B| over the compared samples, by each system: the figure a clinic reads.
         out["omega_B_peak_imu_deg_s"] = peak_norm(self.omega_imu_B[self.used]) * np.degrees(1.0)
         out["omega_B_peak_markers_deg_s"] = peak_norm(self.omega_markers_B[self.used]) * np.degrees(1.0)

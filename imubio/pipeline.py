@@ -671,8 +671,8 @@ class StudyResult(ChainResult):
 
     def metrics(self) -> pd.DataFrame:
         """RMSE and Pearson r per trial and axis (one row each; see ``TrialComparison.metrics``)."""
-        return self._memo("metrics", lambda: pd.concat([c.metrics() for c in self.comparisons.values()],
-                                                       ignore_index=True)).copy()
+        return self._memo("metrics", lambda: pd.DataFrame(
+            [row for c in self.comparisons.values() for row in c.metric_rows()])).copy()
 
     def pooled_metrics(self, *, min_coverage: float | None = None) -> pd.DataFrame:
         """RMSE and r over every trial and axis together (:func:`pooled_metrics`); with
