@@ -15,7 +15,7 @@ $(STAMP): environment.txt pyproject.toml
 
 reproduce: $(STAMP)
 	$(BIN)/python -m imubio reproduce
-	$(BIN)/python -m imubio.headline
+	$(BIN)/python -m imubio.report.headline
 
 # Unit tests, doctests and nbval over every notebook (strict); the slow ones apart (below).
 test: lint

@@ -1,9 +1,9 @@
-"""Side-by-side: imubio.c3d.read_c3d against the c3d package and ezc3d.
+"""Side-by-side: imubio.files.c3d.read_c3d against the c3d package and ezc3d.
 
 Writes a synthetic 10-minute trial (40 markers at 100 Hz with 5 % gaps, 6 analog
 channels at 500 Hz) to a temporary folder, reads it with
 
-* ``imubio.c3d.read_c3d`` (one vectorised read of the data section),
+* ``imubio.files.c3d.read_c3d`` (one vectorised read of the data section),
 * ``c3d.Reader(...).read_frames()`` iterated to the end (frames stacked),
 * ``ezc3d.c3d(path)``,
 
@@ -29,7 +29,7 @@ sys.path.insert(0, str(ROOT))  # the checkout's imubio, even without an install
 import c3d  # noqa: E402
 import ezc3d  # noqa: E402
 
-from imubio.c3d import Trial, read_c3d, write_c3d  # noqa: E402
+from imubio.files.c3d import Trial, read_c3d, write_c3d  # noqa: E402
 
 
 def synthetic_trial(seconds: float = 600.0, n_markers: int = 40, n_analog: int = 6,

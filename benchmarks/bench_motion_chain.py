@@ -43,7 +43,7 @@ from scipy.spatial.transform import Rotation
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from imubio import pipeline  # noqa: E402
+from imubio.chains import pipeline  # noqa: E402
 from imubio.study import load_study  # noqa: E402
 
 REPEATS = 3

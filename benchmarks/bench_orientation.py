@@ -1,4 +1,4 @@
-"""Side-by-side timing of imubio.orientation's filter wrappers against calling the filters directly.
+"""Side-by-side timing of imubio.chains.orientation's filter wrappers against calling the filters directly.
 
 Input: a whole BROAD recording — by default the suite's excerpt of trial
 07_undisturbed_fast_rotation_B (``data/real/broad``, 30 s, 8571 samples at 285.7 Hz); give a
@@ -26,7 +26,8 @@ import numpy as np
 from ahrs.filters import Madgwick
 from vqf import VQF, offlineVQF
 
-from imubio import orientation, rotations
+from imubio import rotations
+from imubio.chains import orientation
 
 REPEATS = 3
 DEFAULT = orientation.BROAD_FOLDER / "07_undisturbed_fast_rotation_B_imu.h5"

@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from imubio import cohort, results, runner  # noqa: E402
+from imubio.run import cohort, results, runner  # noqa: E402
 from imubio.study import load_study  # noqa: E402
 from imubio.twin import generate_cohort  # noqa: E402
 

@@ -3,7 +3,7 @@
 On the twin's knee session (``data/knee/``): the thigh's one-sensor study through its chain
 (``pipeline.run``) against the session of both units (``study_knee.toml``) computed as
 ``imubio run`` computes it (each sensor's chain, then the knee compared on every trial,
-:func:`imubio.joint_imu.compare_session`), best of three, side by side in one run. Printed:
+:func:`imubio.chains.joint_imu.compare_session`), best of three, side by side in one run. Printed:
 both times and their ratio, and how much of the session's time the joints take.
 Run from anywhere: ``python benchmarks/bench_session.py``.
 """
@@ -18,9 +18,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from imubio import joint_imu, pipeline  # noqa: E402
-from imubio.session import load_session  # noqa: E402
+from imubio.chains import joint_imu, pipeline  # noqa: E402
 from imubio.study import load_study  # noqa: E402
+from imubio.study.session import load_session  # noqa: E402
 
 KNEE = ROOT / "data" / "knee"
 

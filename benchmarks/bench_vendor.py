@@ -1,10 +1,10 @@
-"""Side-by-side: imubio.vendor_files.read_vendor against OpenSim's XsensDataReader.
+"""Side-by-side: imubio.files.vendor_files.read_vendor against OpenSim's XsensDataReader.
 
 Writes a synthetic 10-minute Xsens MT Manager export (one sensor at 100 Hz: tab-separated,
 ``//`` comment lines, PacketCounter, SampleTimeFine, accelerometer, gyro, quaternion) to a
 temporary folder, reads it with
 
-* ``imubio.vendor_files.read_vendor(path, "xsens_mt")`` (pandas' C parser, SI arrays),
+* ``imubio.files.vendor_files.read_vendor(path, "xsens_mt")`` (pandas' C parser, SI arrays),
 * OpenSim 4.6's ``XsensDataReader`` (its tables of Vec3 and quaternions),
 
 checks that both give the same accelerometer and gyro values, and prints the best of
@@ -25,7 +25,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # the checkout's imubio, even without an install
 
-from imubio.vendor_files import read_vendor  # noqa: E402
+from imubio.files.vendor_files import read_vendor  # noqa: E402
 from tests import vendor_layouts  # noqa: E402
 
 

@@ -187,7 +187,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _check(args, parser) -> int:
-    from imubio.study_check import check_study
+    from imubio.run.study_check import check_study
 
     ok, lines = check_study(args.study)
     print("\n".join(lines))
@@ -195,7 +195,7 @@ def _check(args, parser) -> int:
 
 
 def _inspect(args, parser) -> int:
-    from imubio.inspect_files import inspect_any, inspect_json
+    from imubio.study.inspect_files import inspect_any, inspect_json
 
     if args.json:
         import json
@@ -208,7 +208,7 @@ def _inspect(args, parser) -> int:
 
 
 def _compare(args, parser) -> int:
-    from imubio.reproducibility import compare_results
+    from imubio.run.reproducibility import compare_results
 
     same, lines = compare_results(args.a, args.b)
     print("\n".join(lines[-1:] if args.quiet else lines))
@@ -251,14 +251,14 @@ def _init(args, parser) -> int:
 
 
 def _reproduce(args, parser) -> int:
-    from imubio.runner import reproduce
+    from imubio.run.runner import reproduce
 
     reproduce(args.notebooks, jobs=args.jobs)
     return 0
 
 
 def _run(args, parser) -> int:
-    from imubio.runner import run_study
+    from imubio.run.runner import run_study
 
     out = run_study(args.study, args.out, jobs=args.jobs, progress=not args.quiet,
                     html=not args.no_html, trial_figures=args.trial_figures,
@@ -271,14 +271,14 @@ def _run(args, parser) -> int:
 
 
 def _export(args, parser) -> int:
-    from imubio.opensense_session import export_session
-    from imubio.opensim_export import export_opensim
-    from imubio.session import load_session
+    from imubio.exports.opensense_session import export_session
+    from imubio.exports.opensim_export import export_opensim
     from imubio.study import SENSOR_ENV, load_study
+    from imubio.study.session import load_session
 
     session = load_session(args.study)
     if args.to == "bids":
-        from imubio.bids_export import export_bids
+        from imubio.exports.bids_export import export_bids
 
         if args.sensor or args.heading or args.heading_base:
             parser.error("--sensor, --heading and --heading-base go with --to opensim; a BIDS export "
@@ -303,7 +303,7 @@ def _export(args, parser) -> int:
 
 
 def _cohort(args, parser) -> int:
-    from imubio.cohort import run_cohort
+    from imubio.run.cohort import run_cohort
 
     out = run_cohort(args.studies, args.out, workers=args.workers, scheduler=args.scheduler,
                      notebooks=not args.results_only, table_format=args.format,
@@ -337,7 +337,7 @@ def _main(argv: list[str] | None = None) -> int:
         print("imubio: interrupted; nothing was moved into place", file=sys.stderr)
         return 130
     except ImubioError as err:
-        from imubio.runner import RunInterrupted
+        from imubio.run.runner import RunInterrupted
 
         if isinstance(err, RunInterrupted):
             print("imubio: interrupted (Ctrl-C); the kernels were stopped and nothing was moved into "

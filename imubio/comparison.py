@@ -23,7 +23,7 @@ EDGE_S = 0.5
 #: The one metrics stage of the static-pose chain: the IMU as compared with the markers.
 STAGE = "compared"
 #: A sample is part of a trial's movement when the markers' |ω_B| exceeds this [°/s] (the
-#: markers', since a clipped gyro reads its rail); the still start of imubio.joint_imu's too.
+#: markers', since a clipped gyro reads its rail); the still start of imubio.chains.joint_imu's too.
 MOVING_DPS = 10.0
 #: A trial whose metrics cover less of its movement than this fraction is warned about and,
 #: where asked (:func:`pooled_metrics`), left out of the pooled numbers.

@@ -3,9 +3,9 @@ and the notebooks.
 
 A study runs through one of two chains, by how R_B_S is found (the study's ``alignment``):
 
-* ``"static_poses"`` — the paper's chain (:func:`imubio.pipeline.run`): characterisation,
+* ``"static_poses"`` — the paper's chain (:func:`imubio.chains.pipeline.run`): characterisation,
   five static poses (eq. 1–5), delays, eq. 6 at the COM;
-* ``"motion"`` — no static poses (:func:`imubio.motion.run`): lag, R_B_S and the gyro
+* ``"motion"`` — no static poses (:func:`imubio.chains.motion.run`): lag, R_B_S and the gyro
   offset from each trial's movement.
 
 Both results derive from :class:`ChainResult` and answer the same calls, so a caller never
@@ -126,7 +126,7 @@ class ChainResult:
         """``compute()`` once per result and ``key``: a result does not change after its chain,
         and a report asks for its tables several times (each time over every trial). Kept in the
         instance's ``__dict__`` (a frozen dataclass sets no attribute), so a pickled result (the
-        run's shared chain, :mod:`imubio.chain_cache`) carries what was computed."""
+        run's shared chain, :mod:`imubio.chains.chain_cache`) carries what was computed."""
         memo = self.__dict__.setdefault("_memo_values", {})
         if key not in memo:
             memo[key] = compute()

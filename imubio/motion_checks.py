@@ -2,7 +2,7 @@
 
 The static-pose chain checks the IMU's units against gravity at rest, the channel order
 against the turns of the static set, and the trials against each other
-(:mod:`imubio.checks`). A study aligned from motion has no static set, so the same
+(:mod:`imubio.chains.checks`). A study aligned from motion has no static set, so the same
 questions are asked of the one thing it has: the paired angular velocities. Their
 magnitudes ``|ω|`` do not depend on R_B_S, so before any fit they tell
 

@@ -3,7 +3,7 @@
 :func:`forge_c3d` writes the processor formats (Intel, DEC, SGI/MIPS), integer
 storage with ADC coding, and, through ``params_hook``, edited parameter
 sections; :func:`replace_param` and :func:`drop_param` are the edits. The
-library writes with ``c3d.Writer`` (:mod:`imubio.c3d.writer`); this encoder
+library writes with ``c3d.Writer`` (:mod:`imubio.files.c3d.writer`); this encoder
 is independent of it, so a reader test does not read back its own writer.
 """
 
@@ -17,11 +17,11 @@ import c3d
 import ezc3d
 import numpy as np
 
-from imubio.c3d.codecs import PROCESSOR_INTEL, Codec
-from imubio.c3d.parameters import Param
-from imubio.c3d.reader import read_c3d
-from imubio.c3d.trial import Trial
 from imubio.errors import C3DError, C3DWarning
+from imubio.files.c3d.codecs import PROCESSOR_INTEL, Codec
+from imubio.files.c3d.parameters import Param
+from imubio.files.c3d.reader import read_c3d
+from imubio.files.c3d.trial import Trial
 
 
 class ParamWriter:

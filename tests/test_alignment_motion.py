@@ -136,9 +136,9 @@ def test_static_poses_beat_motion_alignment_on_the_twin():
     # README's claim: on the twin the paper's five static poses get closer to the true R_B_S
     # than alignment from motion on any single natural sit-to-stand (one rise turns about one
     # axis, so the rotation about the others is weakly seen).
-    from imubio import pipeline, recordings, validation
     from imubio.alignment import align_from_motion
-    from imubio.study import load_study
+    from imubio.chains import pipeline, validation
+    from imubio.study import load_study, recordings
 
     result = pipeline.run(load_study())
     truth = result.study.truth()

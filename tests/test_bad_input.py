@@ -18,11 +18,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import figures, pipeline, recordings, report, validation
-from imubio.c3d import read_c3d, write_c3d
+from imubio import report
+from imubio.chains import pipeline, validation
 from imubio.errors import AnatomyWarning, CSVError, DataQualityWarning, DegenerateInputError, StudyError
+from imubio.files.c3d import read_c3d, write_c3d
+from imubio.report import figures
 from imubio.rests import find_rests
-from imubio.study import load_study
+from imubio.study import load_study, recordings
 from imubio.twin import TwinConfig, generate
 
 # Rests of 4 s so the static set can be cut into one file per pose at the rests' middles.
@@ -124,7 +126,7 @@ def test_proximal_swapped_with_a_distal_marker_is_refused(twin, tmp_path, distal
 def test_long_axis_never_up_in_the_trials_warns(twin):
     # Marker kinematics whose long axis y_B points down throughout (labels upside down):
     # the check says the thigh never points up in standing.
-    from imubio import checks
+    from imubio.chains import checks
 
     study = load_study(twin / "study.toml")
     seg = pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
@@ -502,7 +504,7 @@ def test_run_into_a_data_folder_with_its_own_results_json_keeps_every_file(twin,
 
 
 def test_rerun_refuses_to_delete_a_note_added_to_an_earlier_run(twin, tmp_path):
-    from imubio import runner
+    from imubio.run import runner
 
     lab = _copy(twin, tmp_path)
     out = runner.run_study(lab / "study.toml", tmp_path / "run", progress=False, notebooks=False)
@@ -520,7 +522,7 @@ def test_rerun_refuses_to_delete_a_note_added_to_an_earlier_run(twin, tmp_path):
 
 
 def test_cohort_refuses_a_run_folder_and_a_folder_of_other_files(twin, tmp_path):
-    from imubio import cohort, runner
+    from imubio.run import cohort, runner
 
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "cohort.csv").write_text("subject,trial\n")
@@ -672,7 +674,7 @@ def _frames(yaw_deg: float, tilt_deg: np.ndarray) -> np.ndarray:
 def test_foot_and_pelvis_upside_down_are_named_and_upright_pass(kind):
     # a flat foot or an upright pelvis raises nothing; turned over (a foot's side wrong, a pelvis'
     # right and left ASIS swapped: y_B = z_B × x_B flips with z_B) the warning names the segment
-    from imubio import checks
+    from imubio.chains import checks
     from imubio.study import LANDMARKS, SegmentSpec
 
     seg = SegmentSpec(name=f"right {kind}", side="right", cluster=(), kind=kind,
@@ -787,7 +789,7 @@ def test_zero_jobs_or_workers_are_refused_before_anything_runs(tmp_path, capsys,
 
 
 def test_out_a_symlink_to_a_folder_is_named_as_a_link(tmp_path):
-    from imubio.run_folders import RunError, check_target
+    from imubio.files.run_folders import RunError, check_target
 
     (tmp_path / "real").mkdir()
     (tmp_path / "link").symlink_to(tmp_path / "real")

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import motion, pipeline
+from imubio.chains import motion, pipeline
 from imubio.errors import DegenerateInputError, StudyError, TableError
 from imubio.study import load_study
 
@@ -243,7 +243,7 @@ def test_short_trial_names_the_trial_and_no_library_parameter(lab):
 # ------------------------------------------------------------------------- cohorts (23.3, 23.5)
 @pytest.mark.slow
 def test_cohort_of_studies_aligned_from_motion_writes_its_table(tmp_path):
-    from imubio import cohort
+    from imubio.run import cohort
 
     out = cohort.run_cohort([BROAD / "study_24.toml", BROAD / "study_07.toml"], tmp_path / "c", workers=2,
                             progress=False)
@@ -256,7 +256,7 @@ def test_cohort_of_studies_aligned_from_motion_writes_its_table(tmp_path):
 
 @pytest.mark.slow
 def test_cohort_mixing_motion_and_static_pose_studies_counts_each_trial_once(tmp_path):
-    from imubio import cohort
+    from imubio.run import cohort
 
     twin = BROAD.parents[1] / "study.toml"  # the suite's twin: static poses, four trials
     out = cohort.run_cohort([twin, BROAD / "study_24.toml"], tmp_path / "c", notebooks=False, progress=False)
@@ -269,8 +269,8 @@ def test_cohort_mixing_motion_and_static_pose_studies_counts_each_trial_once(tmp
 
 
 def test_cohort_same_study_twice_is_refused(tmp_path):
-    from imubio import cohort
     from imubio.errors import ImubioError
+    from imubio.run import cohort
 
     with pytest.raises(ImubioError, match="study_24.toml is given twice"):
         cohort.run_cohort([BROAD / "study_24.toml", BROAD / ".." / "broad" / "study_24.toml"], tmp_path / "c",
@@ -279,7 +279,7 @@ def test_cohort_same_study_twice_is_refused(tmp_path):
 
 def test_cohort_subject_failing_outside_imubio_is_a_message_not_a_crash(monkeypatch, tmp_path):
     # under --keep-going a bug's exception in one subject must not end the cohort with a traceback
-    from imubio import cohort, runner
+    from imubio.run import cohort, runner
 
     def broken(*args, **kwargs):
         raise KeyError("imu_gyr")

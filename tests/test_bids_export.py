@@ -11,13 +11,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import pipeline
 from imubio.__main__ import main as cli_main
-from imubio.bids_export import export_bids
-from imubio.run_folders import RunError
-from imubio.session import load_session
+from imubio.chains import pipeline
+from imubio.exports.bids_export import export_bids
+from imubio.files.run_folders import RunError
+from imubio.run.timeseries import imu_table
 from imubio.study import load_study
-from imubio.timeseries import imu_table
+from imubio.study.session import load_session
 
 
 @pytest.fixture(scope="module")

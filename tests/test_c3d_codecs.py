@@ -1,11 +1,11 @@
-"""Tests of imubio.c3d.codecs: DEC (VAX) floats against the c3d package's converter."""
+"""Tests of imubio.files.c3d.codecs: DEC (VAX) floats against the c3d package's converter."""
 
 from __future__ import annotations
 
 import c3d
 import numpy as np
 
-from imubio.c3d.codecs import (
+from imubio.files.c3d.codecs import (
     PROCESSOR_DEC,
     PROCESSOR_INTEL,
     PROCESSOR_MIPS,

@@ -1,11 +1,11 @@
-"""Tests of imubio.c3d.inspect: the report and the ``inspect`` command."""
+"""Tests of imubio.files.c3d.inspect: the report and the ``inspect`` command."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from imubio.__main__ import main as cli_main
-from imubio.c3d import Trial, inspect_report, write_c3d
+from imubio.files.c3d import Trial, inspect_report, write_c3d
 from tests.c3d_forge import make_trial, write_bytes
 
 # ------------------------------------------------------------------- inspect

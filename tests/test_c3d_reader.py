@@ -1,4 +1,4 @@
-"""Tests of imubio.c3d.reader: read_c3d against ezc3d and the c3d package on real
+"""Tests of imubio.files.c3d.reader: read_c3d against ezc3d and the c3d package on real
 files and on forged variants of the kinds met in the wild, and fuzzing.
 
 Tolerances: see ``ATOL_M`` in tests/c3d_forge.py. Comparisons with ezc3d / c3d
@@ -17,8 +17,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from imubio.c3d import PROCESSOR_DEC, PROCESSOR_MIPS, Trial, read_c3d
 from imubio.errors import C3DError, C3DWarning
+from imubio.files.c3d import PROCESSOR_DEC, PROCESSOR_MIPS, Trial, read_c3d
 from tests.c3d_forge import (
     ATOL_M,
     c3d_read,
@@ -440,7 +440,7 @@ def test_analog_layouts_disagreeing_and_size_fitting_neither_raise(tmp_path):
 
 def test_parser_bugs_are_not_reported_as_bad_files(tmp_path, monkeypatch):
     # TypeError / KeyError / MemoryError come from the code, not the file: they propagate
-    import imubio.c3d.reader as reader
+    import imubio.files.c3d.reader as reader
 
     path = write_bytes(tmp_path, forge_c3d(make_trial(np.random.default_rng(48))))
     for exc in (TypeError, KeyError, MemoryError):

@@ -1,12 +1,12 @@
-"""Tests of imubio.c3d.trial: the Trial record, its selectors and time vectors."""
+"""Tests of imubio.files.c3d.trial: the Trial record, its selectors and time vectors."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from imubio.c3d import Trial
 from imubio.errors import C3DError, LabelError
+from imubio.files.c3d import Trial
 from tests.c3d_forge import make_trial
 
 # -------------------------------------------------------------- Trial & labels
@@ -44,7 +44,7 @@ def test_trial_rejects_bad_shapes():
 def test_trial_markers_only_in_one_line_written_and_read_by_ezc3d(tmp_path):
     import ezc3d
 
-    from imubio.c3d import read_c3d, write_c3d
+    from imubio.files.c3d import read_c3d, write_c3d
 
     rng = np.random.default_rng(50)
     pts = rng.uniform(-1, 1, size=(30, 2, 3))

@@ -1,4 +1,4 @@
-"""Tests of imubio.c3d.writer: write_c3d read back by ezc3d, the c3d package and read_c3d.
+"""Tests of imubio.files.c3d.writer: write_c3d read back by ezc3d, the c3d package and read_c3d.
 
 Tolerances: see ``ATOL_M`` in tests/c3d_forge.py; analog values are float32 (rtol 1e-7).
 """
@@ -11,8 +11,8 @@ import ezc3d
 import numpy as np
 import pytest
 
-from imubio.c3d import Trial, read_c3d, write_c3d
 from imubio.errors import C3DError
+from imubio.files.c3d import Trial, read_c3d, write_c3d
 from tests.c3d_forge import ATOL_M, c3d_read, ezc3d_read, make_trial
 
 # ----------------------------------------------------------------- round trips

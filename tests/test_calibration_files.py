@@ -1,4 +1,4 @@
-"""Tests of imubio.calibration_files, and parity with imucal on imucal's own example session.
+"""Tests of imubio.files.calibration_files, and parity with imucal on imucal's own example session.
 
 The session (``data/real/imucal/``) is a real NilsPod IMU's Ferraris calibration: six still
 positions and three 360° hand turns. imucal computes its calibration from the operator's
@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import calibration_files, pipeline, unit
+from imubio.chains import pipeline, unit
 from imubio.characterisation import characterise_sections
 from imubio.characterisation.static_set import SECTION_POSES, SECTION_TURNS
 from imubio.errors import (
@@ -33,9 +33,10 @@ from imubio.errors import (
     DegenerateInputError,
     StudyError,
 )
-from imubio.imu_files import read_section_list, sections_from_labels
-from imubio.recordings import load_imu, sensor_specs
+from imubio.files import calibration_files
+from imubio.files.imu_files import read_section_list, sections_from_labels
 from imubio.study import load_study
+from imubio.study.recordings import load_imu, sensor_specs
 
 imucal = pytest.importorskip("imucal")
 from imucal import FerrarisCalibration, ferraris_regions_from_df, ferraris_regions_from_section_list  # noqa: E402
@@ -317,7 +318,7 @@ def test_characterisation_only_run_writes_both_files(session, tmp_path):
     # imubio run on the sensor alone: notebook 01 only, and both calibration files beside results.json
     import nbformat
 
-    from imubio.runner import run_study
+    from imubio.run.runner import run_study
 
     out = run_study(SESSION / "study.toml", tmp_path / "run", html=False, progress=False)
     assert sorted(p.name for p in out.glob("*.ipynb")) == ["01_sensor_characterisation.ipynb"]

@@ -1,4 +1,4 @@
-"""The chain once per run (imubio.chain_cache): a stored result is used only for its own study,
+"""The chain once per run (imubio.chains.chain_cache): a stored result is used only for its own study,
 recordings and library; anything else is computed afresh."""
 
 import dataclasses
@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from imubio import chain_cache, results
-from imubio.runner import run_study
+from imubio.chains import chain_cache
+from imubio.run import results
+from imubio.run.runner import run_study
 from imubio.study import load_study
 from tests._small_study import small_study
 

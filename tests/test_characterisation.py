@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
+from imubio.chains.validation import GOALS
 from imubio.characterisation import GyroBias, accel_six_position, characterise, gyro_bias, gyro_from_turns
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError
-from imubio.validation import GOALS
 from tests._static_set import DEG, G_LOCAL, G_STD, _accel_frame, _min_jerk, _simulate_static_set, _unit_rows
 
 

@@ -1,9 +1,9 @@
-"""imubio.clocks: the IMU clock's offset found from |ω| over a sweep of rates, offsets and noise."""
+"""imubio.chains.clocks: the IMU clock's offset found from |ω| over a sweep of rates, offsets and noise."""
 
 import numpy as np
 import pytest
 
-from imubio.clocks import find_offset
+from imubio.chains.clocks import find_offset
 from imubio.errors import DegenerateInputError
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import cohort
+from imubio.run import cohort
 from tests._small_study import small_study
 
 
@@ -36,7 +36,7 @@ def test_cohort_table_rows_are_subjects_times_trials(studies, tmp_path):
 @pytest.mark.slow
 def test_cohort_on_one_and_two_workers_gives_the_same_results(studies, tmp_path):
     # where a subject runs (one process or another, in whichever order) changes no number
-    from imubio import reproducibility
+    from imubio.run import reproducibility
 
     outs = [cohort.run_cohort([s.parent for s in studies], tmp_path / f"w{n}", workers=n,
                               notebooks=False, progress=False) for n in (1, 2)]
@@ -112,8 +112,8 @@ def test_cohort_says_which_subjects_have_no_trials_and_refuses_when_none_has():
     # said by name (it was dropped without a word), and a cohort of such subjects only is refused
     from pathlib import Path
 
-    from imubio.cohort import without_trials
-    from imubio.runner import RunError
+    from imubio.run.cohort import without_trials
+    from imubio.run.runner import RunError
 
     docs = {"s1": {"trials": {"t": {}}}, "unit": {"trials": {}, "calibration_files": ["calibration.json"]}}
     note = without_trials(docs, {"s1": "s1/study.toml", "unit": "unit/study.toml"}, Path("co"))

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio import cohort, results
 from imubio.contract import ALIGNMENTS, METRIC_COLUMNS, TRIAL_KEYS, ChainResult
-from imubio.runner import run_study
+from imubio.run import cohort, results
+from imubio.run.runner import run_study
 from imubio.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -148,6 +148,37 @@ def test_no_import_circle_in_imubio():
 
     circles = [m for m in graph if reaches(m, m, set())]
     assert not circles, f"modules that import themselves back: {circles}"
+
+
+# imubio's layers, bottom up (the picture in docs/library.md): a module imports from its own
+# layer or the ones below, never above. Folders are layers; the flat modules are the base and
+# the math, and the command line sits on top.
+LAYERS = ["base", "math", "files", "study", "chains", "report", "run", "exports", "twin", "cli"]
+# "" is imubio/__init__.py: the version, and the notebooks' modules imported on first use
+FLAT = {"base": {"errors", "units", "contract", "suite", "_rows", ""}, "cli": {"__main__", "suite_init"}}
+
+
+def _layer(module: str) -> str:
+    parts = module.split(".")[1:] or [""]
+    if parts[0] in LAYERS:
+        return parts[0]
+    for layer, names in FLAT.items():
+        if parts[0] in names:
+            return layer
+    return "math"
+
+
+def test_layers_import_only_downwards():
+    package = ROOT / "imubio"
+    paths = {}
+    for path in package.rglob("*.py"):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        paths[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    assert {_layer(m) for m in paths} == set(LAYERS), "a layer without modules, or a new one"
+    upwards = sorted(f"{m} ({_layer(m)}) imports {n} ({_layer(n)})"
+                     for m, p in paths.items() for n in _imports(p, set(paths))
+                     if LAYERS.index(_layer(n)) > LAYERS.index(_layer(m)))
+    assert not upwards, "imports that climb a layer:\n" + "\n".join(upwards)
 
 
 def test_gravity_has_one_home():

@@ -5,8 +5,8 @@ import hashlib
 import numpy as np
 import pytest
 
-from imubio import figures
-from imubio.pipeline import TrialComparison
+from imubio.chains.pipeline import TrialComparison
+from imubio.report import figures
 
 
 def _comparison(saturated_from=None):
@@ -73,7 +73,7 @@ def _long_trace(noise: float):
 def _drawn(t, y, plot):
     import matplotlib.pyplot as plt
 
-    from imubio import publish
+    from imubio.run import publish
 
     figures.apply_style()
     fig, ax = plt.subplots(figsize=(7.0, 3.0))
@@ -121,7 +121,7 @@ def test_decimated_keeps_ends_extremes_and_gaps():
 
 
 def test_trials_overview_draws_every_trial_once_and_names_the_featured():
-    from imubio.chain_cache import chain_result
+    from imubio.chains.chain_cache import chain_result
     from imubio.study import load_study
 
     result = chain_result(load_study())

@@ -8,7 +8,7 @@ fails here with a plain pytest message even before nbval runs the notebooks.
 import numpy as np
 import pytest
 
-from imubio import pipeline, validation
+from imubio.chains import pipeline, validation
 from imubio.study import load_study
 
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from imubio.__main__ import main as cli_main
-from imubio.imu_files import TableLayout, read_imu_csv
-from imubio.inspect_files import InspectError, inspect_any
+from imubio.files.imu_files import TableLayout, read_imu_csv
+from imubio.study.inspect_files import InspectError, inspect_any
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -93,7 +93,7 @@ def test_inspect_refuses_a_folder_and_an_unknown_binary(tmp_path, capsys):
 def test_inspect_json_gives_the_vendor_and_the_imu_lines_that_read_the_file(tmp_path, capsys):
     import json
 
-    from imubio.vendor_files import read_vendor
+    from imubio.files.vendor_files import read_vendor
 
     path = _movella_dot(tmp_path / "dot.csv")
     assert cli_main(["inspect", str(path), "--json"]) == 0

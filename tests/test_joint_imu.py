@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import joint_imu, pipeline, validation
+from imubio.chains import joint_imu, pipeline, validation
 from imubio.errors import DegenerateInputError, StudyError
 from imubio.study import load_study
 
@@ -354,7 +354,7 @@ class _Partial:
 
 
 def _session_of(thigh, shank):
-    from imubio.session import JointSpec, Session
+    from imubio.study.session import JointSpec, Session
 
     return Session(KNEE / "study_knee.toml", "knee", {"thigh": thigh.study, "shank": shank.study},
                    (JointSpec("right knee", "knee", "thigh", "shank"),), listed=True)

@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio import pipeline
-from imubio.c3d import Trial, read_c3d
+from imubio.chains import pipeline
 from imubio.errors import CSVError, DataQualityWarning, TRCError
-from imubio.imu_files import TableLayout
-from imubio.marker_files import TRC_KEYS, read_marker_csv, read_trc, write_trc
-from imubio.recordings import load_markers
+from imubio.files.c3d import Trial, read_c3d
+from imubio.files.imu_files import TableLayout
+from imubio.files.marker_files import TRC_KEYS, read_marker_csv, read_trc, write_trc
 from imubio.study import load_study
+from imubio.study.recordings import load_markers
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 GAITMAP = DATA / "real" / "gaitmap"

@@ -1,4 +1,4 @@
-"""imubio.motion: the chain for a study aligned from motion.
+"""imubio.chains.motion: the chain for a study aligned from motion.
 
 Analytic cases (a cluster spinning at a known rate, volts through the datasheet model),
 and a study file written as docs/other_protocols.md says for a layout the suite has not seen
@@ -14,9 +14,9 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imubio import motion
-from imubio.c3d import Trial, write_c3d
+from imubio.chains import motion
 from imubio.errors import ImubioWarning, StudyError
+from imubio.files.c3d import Trial, write_c3d
 from imubio.sensor import ADXL203, ADXRS150
 from imubio.study import load_study
 

@@ -109,7 +109,7 @@ def test_bad_input_is_refused_with_a_reason(bad, match):
 def test_characterise_noise_needs_a_still_recording(tmp_path):
     from dataclasses import replace
 
-    from imubio import pipeline
+    from imubio.chains import pipeline
     from imubio.errors import StudyError
     from imubio.study import load_study
     study = load_study()
@@ -136,7 +136,7 @@ def test_noise_table_units_and_rows():
 def test_a_noise_record_too_short_or_not_still_is_refused(tmp_path, record, says):
     # a sit-to-stand trial or the static set (it turns) listed as [noise]: no Allan deviation
     # is printed as measured from them
-    from imubio import unit
+    from imubio.chains import unit
     from imubio.errors import StudyError
 
     data = Path(__file__).resolve().parents[1] / "data"
@@ -151,7 +151,7 @@ def test_a_noise_record_too_short_or_not_still_is_refused(tmp_path, record, says
 
 def test_a_short_noise_record_warns_that_its_long_times_are_not_resolved(monkeypatch):
     # the twin's 2 h still cut to 5 min: the white noise is there, the bias instability is not
-    from imubio import checks
+    from imubio.chains import checks
     from imubio.errors import DataQualityWarning
 
     rng = np.random.default_rng(5)

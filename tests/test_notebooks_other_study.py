@@ -1,6 +1,6 @@
 """The notebooks on a second study that is not the default ``data/study.toml``.
 
-The twin writes (through ``imubio.c3d``) a study that differs from the default in
+The twin writes (through ``imubio.files.c3d``) a study that differs from the default in
 everything a lab's own study may differ in: a left thigh, other labels for every
 marker and IMU channel, another sensor orientation ``R_B_S`` and mounting site (so
 another lever arm), another clock offset (negative: the IMU runs ahead), markers at
@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio import pipeline, validation
-from imubio.c3d import read_c3d
+from imubio.chains import pipeline, validation
 from imubio.errors import LabelError, StudyError
-from imubio.imu_files import read_imu_csv
+from imubio.files.c3d import read_c3d
+from imubio.files.imu_files import read_imu_csv
 from imubio.study import load_study
 from imubio.twin import TwinConfig, generate
 
@@ -104,7 +104,7 @@ def _execute(name: str):
     """
     import nbformat
 
-    from imubio.runner import execute
+    from imubio.run.runner import execute
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     for cell in nb.cells:
@@ -153,7 +153,7 @@ def test_other_study_is_a_valid_different_study(other_study):
     assert study.ground_truth is not None and study.truth() is not None
     assert len(study.poses) == 5 and len(study.sit_to_stand) == 4
 
-    # The C3D files (imubio.c3d) hold the markers only, at 120 Hz; checked independently by ezc3d.
+    # The C3D files (imubio.files.c3d) hold the markers only, at 120 Hz; checked independently by ezc3d.
     import ezc3d
     rec = study.sit_to_stand[0]
     c3d = ezc3d.c3d(str(rec.c3d))
@@ -186,7 +186,7 @@ def test_other_study_is_a_valid_different_study(other_study):
 def other_run(other_study, tmp_path_factory):
     """``imubio run`` on the second study (goals recorded in results.json, not asserted):
     the run folder, its results.json, and the repository's state before and after."""
-    from imubio.runner import run_study
+    from imubio.run.runner import run_study
 
     before = _repo_state()
     out = run_study(other_study, tmp_path_factory.mktemp("other_run") / "run", progress=False,

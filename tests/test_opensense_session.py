@@ -1,4 +1,4 @@
-"""``imubio export`` of a whole session (imubio/opensense_session.py) on the twin's knee session:
+"""``imubio export`` of a whole session (imubio/exports/opensense_session.py) on the twin's knee session:
 the folder's files and headers, every column on one clock, the headings (a subject facing 40° off
 the lab's x), the joints' .mot read by OpenSim, and the bad input. OpenSense's placer and IK run
 from the setup files alone: the slow tests at the end."""
@@ -15,14 +15,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import joints, pipeline, rotations
+from imubio import joints, rotations
+from imubio.chains import pipeline
+from imubio.chains.validation import is_natural_trial
 from imubio.errors import DegenerateGeometryWarning, StudyError
-from imubio.opensense_session import export_session, session_orientations
-from imubio.opensim_export import MANIFEST
-from imubio.opensim_files import opensim_from_lab, read_opensim_table, read_orientations_sto
-from imubio.run_folders import RUN_MANIFEST
-from imubio.session import load_session
-from imubio.validation import is_natural_trial
+from imubio.exports.opensense_session import export_session, session_orientations
+from imubio.exports.opensim_export import MANIFEST
+from imubio.files.opensim_files import opensim_from_lab, read_opensim_table, read_orientations_sto
+from imubio.files.run_folders import RUN_MANIFEST
+from imubio.study.session import load_session
 
 KNEE = Path(__file__).resolve().parents[1] / "data" / "knee"
 TURN_DEG = 40.0
@@ -235,7 +236,7 @@ def test_a_trial_one_sensor_has_no_data_for_is_named(session, chains, tmp_path):
 
 
 def test_session_export_never_replaces_a_file_it_did_not_write(session, chains, exported, tmp_path):
-    from imubio.run_folders import RunError
+    from imubio.files.run_folders import RunError
 
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(RunError, match="imubio export did not write"):
@@ -336,7 +337,7 @@ class _MountedOff:
 
 
 def test_the_export_records_how_far_imu_and_markers_agree_and_warns_before_ik(session, chains, exported, tmp_path):
-    from imubio.opensense_session import AGREEMENT_WARN_DEG
+    from imubio.exports.opensense_session import AGREEMENT_WARN_DEG
 
     doc = json.loads((exported / "opensim_export.json").read_text())
     for name, trial in doc["trials"].items():

@@ -13,14 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio import pipeline, rotations
-from imubio.marker_files import read_trc
-from imubio.opensim_export import MANIFEST, export_opensim
-from imubio.opensim_files import opensim_from_lab, read_opensim_table, read_orientations_sto
-from imubio.orientation import sagittal_inclination_deg, up_in_segment
-from imubio.recordings import load_markers
+from imubio import rotations
+from imubio.chains import pipeline
+from imubio.chains.orientation import sagittal_inclination_deg, up_in_segment
+from imubio.chains.validation import is_natural_trial
+from imubio.exports.opensim_export import MANIFEST, export_opensim
+from imubio.files.marker_files import read_trc
+from imubio.files.opensim_files import opensim_from_lab, read_opensim_table, read_orientations_sto
 from imubio.study import load_study
-from imubio.validation import is_natural_trial
+from imubio.study.recordings import load_markers
 
 #: OpenSim's own reader and IK on the export: minutes, so `make test-slow`.
 pytestmark = pytest.mark.slow
@@ -166,7 +167,7 @@ def test_opensense_thigh_flexion_matches_truth(osim, exported, tmp_path, monkeyp
 
 
 def test_export_refuses_a_folder_of_user_files(exported, tmp_path):
-    from imubio.run_folders import RunError
+    from imubio.files.run_folders import RunError
 
     study, result, out = exported
     (tmp_path / "notes.txt").write_text("mine")

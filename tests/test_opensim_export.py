@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from imubio import opensim_export, pipeline
-from imubio.opensim_export import MANIFEST, export_opensim
-from imubio.run_folders import RUN_MANIFEST, RunError, target_lock
+from imubio.chains import pipeline
+from imubio.exports import opensim_export
+from imubio.exports.opensim_export import MANIFEST, export_opensim
+from imubio.files.run_folders import RUN_MANIFEST, RunError, target_lock
 from imubio.study import load_study
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -1,4 +1,4 @@
-"""Tests of imubio.orientation: analytic motions, the filters called directly, scipy."""
+"""Tests of imubio.chains.orientation: analytic motions, the filters called directly, scipy."""
 
 import h5py
 import numpy as np
@@ -8,8 +8,7 @@ from ahrs.filters import Madgwick
 from scipy.spatial.transform import Rotation
 from vqf import VQF, offlineVQF
 
-from imubio.errors import DegenerateInputError, StudyError
-from imubio.orientation import (
+from imubio.chains.orientation import (
     error_angles,
     heading_offset,
     load_broad,
@@ -21,6 +20,7 @@ from imubio.orientation import (
     strapdown_position,
     up_in_segment,
 )
+from imubio.errors import DegenerateInputError, StudyError
 from imubio.rotations import matrix_from_quat, quat_multiply
 
 G = 9.81
@@ -306,7 +306,7 @@ def test_outlook_by_gravity_equals_one_outlook_per_model():
     # the models share the filter pass; every array of every trial must equal the separate run's
     import dataclasses
 
-    from imubio import orientation, pipeline
+    from imubio.chains import orientation, pipeline
     from imubio.study import load_study
 
     result = pipeline.run(load_study())

@@ -29,8 +29,9 @@ import pytest
 import yaml
 
 import imubio
-from imubio import runner, suite, suite_init
+from imubio import suite, suite_init
 from imubio.__main__ import main as cli_main
+from imubio.run import runner
 from imubio.study import load_study
 from imubio.twin import TwinConfig
 
@@ -280,7 +281,7 @@ def test_init_writes_the_suite_and_refuses_a_folder_with_files(tmp_path):
     assert json.loads((out / suite.MARKER).read_text())["imubio"] == imubio.__version__
     assert not list(tmp_path.glob(".suite.init-*"))
     # The twin can be regenerated in place: the shipped data sets are kept beside it.
-    from imubio.session import load_session
+    from imubio.study.session import load_session
     from imubio.twin import generate
     from imubio.twin.writer import other_datasets
 

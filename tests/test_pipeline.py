@@ -1,4 +1,4 @@
-"""The paper's chain on whole studies (imubio.pipeline), beyond what the notebooks assert.
+"""The paper's chain on whole studies (imubio.chains.pipeline), beyond what the notebooks assert.
 
 The notebooks check docs/goals.md's goals on the default study; these tests cover the
 study-file options the default study does not use: a lever arm left for eq. 6 to fit,
@@ -14,10 +14,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import pipeline, recordings, rotations, sensor, validation
-from imubio.c3d import read_c3d, write_c3d
+from imubio import rotations, sensor
+from imubio.chains import pipeline, validation
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError
-from imubio.study import load_study
+from imubio.files.c3d import read_c3d, write_c3d
+from imubio.study import load_study, recordings
 from imubio.twin import TwinConfig, generate
 
 
@@ -113,7 +114,7 @@ def _copy(root, tmp_path):
 
 def test_lab_up_other_than_z(csv_twin, tmp_path):
     # A lab whose optical frame has y pointing down: every C3D rotated by +90° about x
-    # (z → −y) and rewritten through imubio.c3d. Told lab_up = [0, -1, 0], eq. 1–5 give the
+    # (z → −y) and rewritten through imubio.files.c3d. Told lab_up = [0, -1, 0], eq. 1–5 give the
     # R_B_S they give in the original z-up lab (the rotated lab changes nothing physical; the
     # C3D's float32 coordinates allow a few thousandths of a degree); left at the default z,
     # the poses' residuals are far above noise and it warns.
@@ -227,7 +228,7 @@ def test_run_on_a_study_without_static_poses_aligns_from_motion():
     # BROAD trial 24 (an OptiTrack rigid body, no characterisation, no poses): one runner for
     # every study; the lag comes out at BROAD's 4.2 ms (tests/test_real_recordings.py checks
     # it against an independent chain).
-    from imubio import motion
+    from imubio.chains import motion
 
     result = pipeline.run(load_study(Path(__file__).parents[1] / "data/real/broad/study_24.toml"))
     assert isinstance(result, motion.MotionStudyResult)
@@ -267,7 +268,7 @@ def test_pose_that_moves_is_refused(csv_twin, tmp_path):
 
 def test_the_chain_parses_each_file_once(monkeypatch):
     # the cut-off choice, the marker kinematics, the IMU's kinematics and its clock all read a
-    # trial's C3D file; within a run it is parsed once (imubio.recordings.each_file_read_once)
+    # trial's C3D file; within a run it is parsed once (imubio.study.recordings.each_file_read_once)
     monkeypatch.setattr(recordings, "PARSE_COUNT", {})
     study = load_study()
     pipeline.run(study)
@@ -277,7 +278,7 @@ def test_the_chain_parses_each_file_once(monkeypatch):
 
 def test_parsed_records_are_read_only_within_a_run():
     # one step cannot change what another reads from the same file
-    from imubio.recordings import each_file_read_once, load_markers
+    from imubio.study.recordings import each_file_read_once, load_markers
 
     rec = load_study().sit_to_stand[0]
     with each_file_read_once():

@@ -1,4 +1,4 @@
-"""imubio.publish: make reproduce keeps a figure that looks the same, replaces one that does not."""
+"""imubio.run.publish: make reproduce keeps a figure that looks the same, replaces one that does not."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import nbformat  # noqa: E402
 
-from imubio import figures, publish  # noqa: E402
+from imubio.report import figures  # noqa: E402
+from imubio.run import publish
 
 
 def _figure(folder, y_end: float) -> None:

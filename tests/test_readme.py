@@ -34,20 +34,23 @@ def test_readme_figure_names_are_written_by_the_notebooks():
 
 
 def test_readme_headline_table_is_the_committed_results():
-    # README's headline numbers are written from notebooks/results.json by imubio.headline
+    # README's headline numbers are written from notebooks/results.json by imubio.report.headline
     # (make reproduce writes both); tests/test_results.py checks that file is the default
     # study's as the library computes it now. So a rerun that moves a number cannot leave
     # the README behind, and no number is parsed back from a notebook's printed text.
-    from imubio import headline, results
+    from imubio.report import headline
+    from imubio.run import results
 
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     doc = results.load(headline.RESULTS)
     assert headline.current_block(text) == headline.table(doc), \
-        "README's headline table is stale: run python -m imubio.headline (make reproduce does)"
+        "README's headline table is stale: run python -m imubio.report.headline (make reproduce does)"
 
 
 def test_headline_table_shows_every_goal_and_its_measured_value():
-    from imubio import headline, results, validation
+    from imubio.chains import validation
+    from imubio.report import headline
+    from imubio.run import results
 
     doc = results.load(headline.RESULTS)
     used = {k for row in headline.ROWS for cell in row for k in re.findall(r"\{(\w+)[:}]", cell)}
@@ -59,7 +62,8 @@ def test_headline_table_shows_every_goal_and_its_measured_value():
 
 
 def test_headline_render_replaces_only_between_the_markers(tmp_path):
-    from imubio import headline, results
+    from imubio.report import headline
+    from imubio.run import results
 
     doc = results.load(headline.RESULTS)
     text = f"# x\n\nbefore\n\n{headline.START}\nold\n{headline.END}\n\nafter\n"

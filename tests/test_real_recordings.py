@@ -156,7 +156,7 @@ def broad_imubio(name):
 @cache
 def gait_imubio(side):
     from imubio.alignment import align_from_motion
-    from imubio.c3d import read_c3d
+    from imubio.files.c3d import read_c3d
     from imubio.kinematics import angular_velocity
     from imubio.markers import foot_frame
     from imubio.rotations import quat_from_matrix
@@ -247,7 +247,7 @@ STUDY_FILES = {("broad", BROAD_TRIALS[0]): REAL / "broad" / "study_07.toml",
 def motion_result(kind, key):
     import warnings
 
-    from imubio import motion
+    from imubio.chains import motion
     from imubio.errors import ImubioWarning
     from imubio.study import load_study
 
@@ -258,7 +258,7 @@ def motion_result(kind, key):
 
 @pytest.mark.parametrize("kind,key", CASES)
 def test_real_recording_study_file_chain_agrees_with_independent_chain(kind, key):
-    # notebook 05's central numbers: the study file through imubio.motion, against numpy/scipy
+    # notebook 05's central numbers: the study file through imubio.chains.motion, against numpy/scipy
     ind, _ = _both(kind, key)
     result = motion_result(kind, key)
     (al,) = result.alignments.values()
@@ -311,7 +311,7 @@ def test_gaitmap_claims_of_notebook_05():
     # own foot frame 25–30°; ω_x the worst axis; the swing phases and the low-pass halving
     # the error; the shoe markers near 1 mm in swing; the heel–toe distance changing by ~3 cm
     from imubio import markers, rotations
-    from imubio.recordings import load_markers
+    from imubio.study.recordings import load_markers
 
     events = pd.read_csv(REAL / "gaitmap" / "stride_events.csv")
     R_F_gaitmap = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # gaitmap's x toe, y left, z up

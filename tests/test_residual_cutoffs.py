@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from imubio import motion, pipeline, signals
+from imubio import signals
+from imubio.chains import motion, pipeline
 from imubio.study import load_study
 
 ROOT = Path(__file__).resolve().parents[1]

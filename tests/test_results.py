@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio import reproducibility, results
+from imubio.run import reproducibility, results
 from imubio.study import load_study
 
 #: results.json writes 6 significant digits: a value moves by at most half a unit of the last
@@ -98,7 +98,7 @@ def test_results_trials_table_one_row_a_trial(doc):
 def test_committed_results_are_the_default_studys_now(doc):
     # notebooks/results.json (make reproduce writes it; README's headline table is made
     # from it) must be what the library computes on data/study.toml today.
-    from imubio import headline
+    from imubio.report import headline
 
     committed = results.load(headline.RESULTS)
     beyond = [d for d in reproducibility.compare(committed, doc) if not d.within]
@@ -108,7 +108,7 @@ def test_committed_results_are_the_default_studys_now(doc):
 def test_committed_results_compare_fails_on_a_physical_change(doc):
     # the comparison that passes above must see a change a lab would care about, in each kind
     # of quantity: 0.01 °/s of ω RMSE, 0.01° of R_B_S, 0.01 ms of delay, a flagged sample
-    from imubio import headline
+    from imubio.report import headline
 
     committed = results.load(headline.RESULTS)
     for key, by in (("gyro_omega_rmse_dps", 0.01), ("R_B_S_error_deg", 0.01), ("delay_error_ms", 0.01)):

@@ -11,8 +11,8 @@ import nbformat
 import pandas as pd
 import pytest
 
-from imubio import results, runner
 from imubio.errors import ImubioError, StudyError
+from imubio.run import results, runner
 from imubio.study import load_study
 from tests._small_study import small_study
 
@@ -101,7 +101,7 @@ def test_run_figure_formats_are_checked_before_anything_runs(tmp_path, capsys):
 def test_figures_write_the_formats_a_run_asks_for(tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
-    from imubio import figures
+    from imubio.report import figures
 
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, 1])
@@ -135,7 +135,7 @@ def test_run_refuses_a_folder_of_other_files(study, tmp_path):
 def test_run_refuses_an_earlier_run_whose_files_a_study_reads(study, tmp_path):
     # a run is swapped in whole: an earlier run's folder whose files a study now reads (its time
     # series, say) would take them with it; a folder of the user's own is refused as before
-    from imubio.run_folders import check_target, write_manifest
+    from imubio.files.run_folders import check_target, write_manifest
 
     earlier = tmp_path / "earlier"
     (earlier / "timeseries").mkdir(parents=True)

@@ -1,4 +1,4 @@
-"""Studies of several sensors (``[[sensors]]``, imubio.session): the study file, each sensor's
+"""Studies of several sensors (``[[sensors]]``, imubio.study.session): the study file, each sensor's
 study and chain, ``results.json`` and ``trials.csv`` keyed by sensor, the joints, a run, and
 the errors a user meets writing one."""
 
@@ -10,11 +10,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import joint_imu, pipeline, results
+from imubio.chains import joint_imu, pipeline
 from imubio.errors import StudyError
-from imubio.runner import RunError, run_study
-from imubio.session import load_session
+from imubio.run import results
+from imubio.run.runner import RunError, run_study
 from imubio.study import SENSOR_ENV, load_study
+from imubio.study.session import load_session
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 KNEE = DATA / "knee"
@@ -255,7 +256,7 @@ def test_export_takes_one_sensor_of_a_session_or_the_whole_session(tmp_path):
 def test_joint_report_refuses_a_session_without_joints(tmp_path):
     """Notebook 09 on sensors without [[joints]], or on a one-sensor study, says what is missing
     (before it would concatenate no joints into a bare pandas error)."""
-    from imubio.joint_imu import compare_session
+    from imubio.chains.joint_imu import compare_session
 
     path = _session_file(tmp_path)
     body = path.read_text()
@@ -271,8 +272,8 @@ def test_joint_report_refuses_a_session_without_joints(tmp_path):
 def test_export_of_a_session_writes_the_session_or_takes_one_sensor(tmp_path, monkeypatch, capsys):
     """``imubio export`` on a session of several sensors: the whole session without --sensor (its
     heading options passed on); with --sensor, that sensor's study alone."""
-    from imubio import opensense_session, opensim_export
     from imubio.__main__ import main
+    from imubio.exports import opensense_session, opensim_export
 
     path = _session_file(tmp_path)
     monkeypatch.delenv(SENSOR_ENV, raising=False)

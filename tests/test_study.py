@@ -203,12 +203,13 @@ def test_characterisation_only_study_needs_no_segment_or_trials(tmp_path):
 
 def test_the_key_reference_is_the_schemas():
     # docs/study_keys.md is written from the schema the reader checks keys against, so the
-    # documented keys are the accepted ones: `python -m imubio.study_schema > docs/study_keys.md`
-    from imubio import study, study_schema
+    # documented keys are the accepted ones: `python -m imubio.study.study_schema > docs/study_keys.md`
+    from imubio import study
+    from imubio.study import study_schema
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "study_keys.md").read_text(encoding="utf-8")
     assert page == study_schema.reference(), \
-        "docs/study_keys.md is stale: python -m imubio.study_schema > docs/study_keys.md"
+        "docs/study_keys.md is stale: python -m imubio.study.study_schema > docs/study_keys.md"
     assert study.KEYS is study_schema.KEYS
     for table, keys in study_schema.SCHEMA.items():
         assert all(text.strip() for text in keys.values()), table

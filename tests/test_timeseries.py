@@ -1,11 +1,11 @@
-"""imubio.timeseries: the tables a run writes per trial, against the chain's own arrays."""
+"""imubio.run.timeseries: the tables a run writes per trial, against the chain's own arrays."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import timeseries
-from imubio.chain_cache import chain_result
+from imubio.chains.chain_cache import chain_result
+from imubio.run import timeseries
 from imubio.study import load_study
 
 
@@ -45,7 +45,7 @@ def test_the_compared_table_holds_what_the_metrics_compare(twin_result, tmp_path
 
 
 def test_the_motion_chain_gives_its_headline_stage(tmp_path):
-    from imubio import motion
+    from imubio.chains import motion
 
     result = motion.run(load_study("data/real/broad/study_24.toml"))
     name = result.trial_names[0]

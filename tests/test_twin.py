@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from scipy.signal import welch
 
-from imubio.c3d import read_c3d
 from imubio.errors import ImubioError, StudyError
-from imubio.reproducibility import file_differences, summary
+from imubio.files.c3d import read_c3d
+from imubio.run.reproducibility import file_differences, summary
 from imubio.twin import MANIFEST, TwinConfig, cohort_configs, generate, generate_cohort
 from imubio.twin.writer import other_datasets
 
@@ -140,7 +140,7 @@ def test_regenerate_keeps_a_table_that_agrees_within_tolerance(tmp_path):
     # data/ written on another CPU: a truth value one written step away. Regenerating here
     # keeps that file as it is (nothing committed changes); a value a physical amount away is
     # an edit the manifest does not know, so generate refuses, as it refuses any edit.
-    from imubio.run_folders import file_sha256
+    from imubio.files.run_folders import file_sha256
 
     out = tmp_path / "twin"
     generate(out, TwinConfig.small(figure=False, readme=False), progress=False)

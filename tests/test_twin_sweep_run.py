@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from imubio import validation
+from imubio.chains import validation
 from imubio.twin import TwinConfig, generate
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,10 +9,10 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from imubio import pipeline
+from imubio.chains import pipeline
 from imubio.errors import ImubioWarning
-from imubio.recordings import sensor_specs
 from imubio.study import load_study
+from imubio.study.recordings import sensor_specs
 from tests import vendor_layouts
 from tests._small_study import small_study
 
@@ -103,7 +103,7 @@ def test_every_vendor_layout_gives_what_the_optical_clock_gives(tmp_path, vendor
 
 
 def test_a_given_offset_is_used_and_files_of_two_recordings_are_refused(tmp_path):
-    from imubio.clocks import trial_imu
+    from imubio.chains.clocks import trial_imu
     from imubio.errors import DegenerateInputError
     from imubio.study import load_study as load
 
@@ -165,7 +165,7 @@ def test_vendor_keys_that_do_not_fit_are_refused(tmp_path, lines, message):
 
 def test_a_session_names_each_sensors_own_file_per_trial(tmp_path):
     from imubio.errors import StudyError
-    from imubio.session import load_session
+    from imubio.study.session import load_session
 
     for name in ("rise1.c3d", "rise1_thigh.txt", "rise1_shank.txt"):
         (tmp_path / name).write_text("x")
@@ -183,8 +183,8 @@ def test_a_session_names_each_sensors_own_file_per_trial(tmp_path):
 
 
 def test_a_sync_pulse_both_systems_recorded_gives_the_offset(tmp_path):
-    from imubio.c3d import Trial, read_c3d, write_c3d
-    from imubio.clocks import trial_imu
+    from imubio.chains.clocks import trial_imu
+    from imubio.files.c3d import Trial, read_c3d, write_c3d
 
     _studies(tmp_path, "xsens_mt")
     c3d = read_c3d(tmp_path / "sts_natural_1.c3d")
@@ -216,8 +216,8 @@ def test_a_sync_pulse_both_systems_recorded_gives_the_offset(tmp_path):
 @pytest.mark.parametrize("vendor", ["xsens_dot", "apdm"])
 def test_broads_recording_in_a_vendor_layout_aligned_from_motion_gives_the_shipped_result(tmp_path, vendor):
     # BROAD trial 24 (a rigid body, 285.7 Hz IMU, aligned from motion), its IMU on a clock of its own
-    from imubio import motion
-    from imubio.imu_files import read_imu_hdf5
+    from imubio.chains import motion
+    from imubio.files.imu_files import read_imu_hdf5
 
     broad = Path(__file__).resolve().parents[1] / "data" / "real" / "broad"
     t, data = read_imu_hdf5(broad / "24_disturbed_tapping_A_imu.h5", ["imu_acc", "imu_gyr"], columns=3)

@@ -1,10 +1,10 @@
-"""Vendors' IMU files (imubio.vendor_files): each layout read back to what was written into it."""
+"""Vendors' IMU files (imubio.files.vendor_files): each layout read back to what was written into it."""
 
 import numpy as np
 import pytest
 
 from imubio.errors import CSVError, DegenerateGeometryWarning, LabelError
-from imubio.vendor_files import VENDORS, match_vendor, read_vendor
+from imubio.files.vendor_files import VENDORS, match_vendor, read_vendor
 from tests import vendor_layouts
 
 FS = 120.0

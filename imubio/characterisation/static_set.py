@@ -69,7 +69,7 @@ class SensorCalibration:
         rad/s and the sensitivity a plain gain). Datasheet units use the standard
         g = 9.80665 m/s²; angles in degrees.
 
-        >>> from imubio.unit import characterise_sensor
+        >>> from imubio.chains.unit import characterise_sensor
         >>> from imubio.study import load_study
         >>> list(characterise_sensor(load_study()).summary("counts", "counts"))[:3]
         ['accel_zero_counts', 'accel_sensitivity_counts_per_mps2', 'accel_sensitivity_counts_per_g']

@@ -15,7 +15,7 @@ def sts_figure(config, geo, recs, out):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     try:
-        from imubio import figures
+        from imubio.report import figures
         figures.apply_style()
     except ImportError:  # pragma: no cover
         figures = None

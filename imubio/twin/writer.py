@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import StudyError
-from imubio.run_folders import file_sha256
+from imubio.files.run_folders import file_sha256
 from imubio.twin.body import DEG, geometry
 from imubio.twin.config import TwinConfig, named_rng
 from imubio.twin.protocol import simulate_recordings
@@ -67,7 +67,7 @@ def _write_csv(path, header, rows, fmts):
 
 
 def _write_recording(config, out, rec):
-    from imubio.c3d import Trial, write_c3d
+    from imubio.files.c3d import Trial, write_c3d
     written = []
     channels = rec.channels or list(config.accel_labels) + list(config.gyro_labels)
     n = rec.points.shape[0]
@@ -449,8 +449,8 @@ def other_datasets(out) -> list[str]:
 def _keep_agreeing(out: Path, tmp: Path, rel: list[str]) -> None:
     """Keep, byte for byte, each table or JSON file of the twin's earlier output (unchanged since,
     :func:`check_target`) that the new one equals within its quantities' tolerances
-    (:mod:`imubio.reproducibility`): another CPU's rounding must not rewrite ``data/``."""
-    from imubio.reproducibility import file_differences
+    (:mod:`imubio.run.reproducibility`): another CPU's rounding must not rewrite ``data/``."""
+    from imubio.run.reproducibility import file_differences
 
     for name in rel:
         before, now = out / name, tmp / name
