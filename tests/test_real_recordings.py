@@ -310,21 +310,25 @@ def test_gaitmap_claims_of_notebook_05():
     # the lag (about 2 ms) and R_B_S to about a degree; the residual rotation from gaitmap's
     # own foot frame 25–30°; ω_x the worst axis; the swing phases and the low-pass halving
     # the error; the shoe markers near 1 mm in swing; the heel–toe distance changing by ~3 cm
-    from imubio import markers, rotations
-    from imubio.study.recordings import load_markers
+    from imubio.report import walking
 
     events = pd.read_csv(REAL / "gaitmap" / "stride_events.csv")
     R_F_gaitmap = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # gaitmap's x toe, y left, z up
-    for side in ("left", "right"):
-        r = motion_result("gaitmap", side)
-        table = r.alignment_table().loc["walking"]
-        cmp, strides = r.comparisons["walking"], events[events["foot"] == side]
-        swing = cmp.imu_window(strides["tc"] / GAIT_IMU_RATE, strides["ic"] / GAIT_IMU_RATE)
-        turn = np.degrees(rotations.rotation_angle(r.alignments["walking"].R_B_S @ R_F_gaitmap.T))
+    feet = {side: motion_result("gaitmap", side) for side in ("left", "right")}
+    swings = walking.swing_masks(feet, events)
+    tables = walking.alignment_table(feet, R_F_gaitmap)
+    all_pairs, fits = walking.shoe_rigidity(feet, swings)
+    for side, r in feet.items():
+        table = tables.loc[(side, "walking")]
+        cmp, swing, pairs = r.comparisons["walking"], swings[side], all_pairs.loc[side]
+        # the swing mask by hand: gaitmap's events are IMU samples at the file's 204.8 Hz
+        strides = events[events["foot"] == side]
+        assert np.array_equal(swing, cmp.imu_window(strides["tc"] / GAIT_IMU_RATE, strides["ic"] / GAIT_IMU_RATE))
+        turn = table["from a quarter turn [°]"]
         whole, sw = cmp.metrics(), cmp.metrics(swing)
         fit_mm = r.segments["walking"].fit_rms * 1e3
-        labels = list(r.study.segment.cluster)
-        pairs = markers.pair_distance_ranges(load_markers(r.study.trials[0]).markers(labels), labels)
+        assert fits[side] == {"walk": np.median(fit_mm), "swing": np.median(fit_mm[swing]),
+                              "p95": np.percentile(fit_mm, 95)}
         assert table["lag [ms]"] < 5.0 and table["predicted error [°]"] < 1.5, table
         assert 20.0 < turn < 35.0, turn
         assert whole.loc["low-pass", "rmse_x [°/s]"] == whole.loc["low-pass"].filter(like="rmse_").iloc[:3].max()
