@@ -350,6 +350,25 @@ def test_suite_notebooks_in_a_reused_kernel_print_what_a_fresh_one_does(tmp_path
     assert _text_outputs(runner._finished(reused[1])) == _text_outputs(fresh)
 
 
+def test_nbformat_does_not_load_the_iri_grammar_until_an_iri_is_checked():
+    """The run's process imports nbformat without compiling rfc3987_syntax's grammars (1.2-1.7 s);
+    an IRI format check, if one is made, answers as the real module does."""
+    code = """
+import sys
+import imubio.run.runner, nbformat
+assert sys.modules["rfc3987_syntax"].__doc__.startswith("stand-in"), "the grammars were loaded with nbformat"
+from jsonschema import FormatChecker
+texts = ["http://example.org/a b", "http://example.org/\u00e4", "ht tp://x", "urn:isbn:0451450523", ""]
+answers = [FormatChecker().conforms(t, "iri") for t in texts]
+import rfc3987_syntax
+assert not rfc3987_syntax.__doc__ or not rfc3987_syntax.__doc__.startswith("stand-in")
+assert answers == [rfc3987_syntax.is_valid_syntax("iri", t) for t in texts], answers
+assert answers.count(True) not in (0, len(texts)), answers
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert done.returncode == 0, done.stderr
+
+
 def test_a_failed_cell_is_named_as_a_reader_knows_it():
     # by its first comment, else the heading above it, never by "import pandas as pd"
     err = type("CellError", (Exception,), {"ename": "ValueError", "evalue": "bad"})()
