@@ -313,7 +313,7 @@ def _start_threads(fn, items: list, jobs: int, *, setup=None, teardown=None,
                 with contextlib.suppress(Exception):
                     teardown(state)
 
-    for i in range(max(1, min(jobs, len(items)))):
+    for i in range(min(max(1, jobs), len(items))):  # no items: no thread (and no kernel started)
         threading.Thread(target=worker, name=f"imubio-nb-{i}", daemon=True).start()
     return futures
 
