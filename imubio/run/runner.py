@@ -271,8 +271,9 @@ def _wait(futures: list[Future], return_when) -> None:
 
 
 def _start_threads(fn, items: list, jobs: int, *, setup=None, teardown=None,
-                   ready: threading.Event | None = None) -> list[Future]:
-    """Run ``fn`` over ``items`` on ``jobs`` daemon threads; one ``Future`` an item, in order.
+                   ready: threading.Event | None = None) -> tuple[list[Future], list[threading.Thread]]:
+    """Run ``fn`` over ``items`` on ``jobs`` daemon threads; one ``Future`` an item, in order,
+    and the threads (a thread ends after its ``teardown``).
 
     Each thread calls ``setup()`` once before its first item (a pool kernel's start, which
     may overlap other work: items are taken only once ``ready`` is set), then
@@ -313,9 +314,20 @@ def _start_threads(fn, items: list, jobs: int, *, setup=None, teardown=None,
                 with contextlib.suppress(Exception):
                     teardown(state)
 
-    for i in range(min(max(1, jobs), len(items))):  # no items: no thread (and no kernel started)
-        threading.Thread(target=worker, name=f"imubio-nb-{i}", daemon=True).start()
-    return futures
+    threads = [threading.Thread(target=worker, name=f"imubio-nb-{i}", daemon=True)
+               for i in range(min(max(1, jobs), len(items)))]  # no items: no thread (and no kernel started)
+    for thread in threads:
+        thread.start()
+    return futures, threads
+
+
+def _join(threads: list[threading.Thread], timeout_s: float = 60) -> None:
+    """Wait for ``threads`` to end (their kernels stopped and reaped), in short slices so a
+    Ctrl-C still reaches this thread; a kernel that will not stop is left to ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    for thread in threads:
+        while thread.is_alive() and time.monotonic() < deadline:
+            thread.join(0.5)
 
 
 #: Run in a pool kernel once it has started: the imports every study notebook's first cell
@@ -550,8 +562,9 @@ def execute_all(paths: list[Path], out_for, *, env: dict, parameters: dict | Non
     try:
         # The later notebooks of the chain do the most work: start them first, so that the
         # last one to finish is a short one (the order of the outputs does not depend on it).
-        futures = _start_threads(one, sorted(paths, reverse=True), jobs, ready=ready,
-                                 setup=lambda: _PoolKernel(first, env, kernels), teardown=_PoolKernel.close)
+        futures, threads = _start_threads(one, sorted(paths, reverse=True), jobs, ready=ready,
+                                          setup=lambda: _PoolKernel(first, env, kernels),
+                                          teardown=_PoolKernel.close)
         try:
             if prepare is not None:
                 prepare()
@@ -579,6 +592,7 @@ def execute_all(paths: list[Path], out_for, *, env: dict, parameters: dict | Non
             raise (errors or [f.exception() for f in failed])[0]
         if extra_error is not None:
             raise RunError(f"computing the results: {type(extra_error).__name__}: {extra_error}")
+        _join(threads)  # no kernel outlives the run (each is stopped after its last notebook)
         return extra_result
     except KeyboardInterrupt:
         for f in futures:
