@@ -15,7 +15,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from imubio.errors import DegenerateInputError
 from imubio.rotations import quat_conjugate, quat_multiply, quat_unwrap, skew
-from imubio.signals import _check_fs, derivative
+from imubio.signals import derivative
+from imubio.signals.sampling import _check_fs
 from imubio.units import LOCAL_GRAVITY
 
 __all__ = [

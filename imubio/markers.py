@@ -380,7 +380,7 @@ def fill_gaps(x: ArrayLike, fs: float, max_gap_s: float) -> NDArray[np.float64]:
     >>> int(np.isnan(fill_gaps(x, 100.0, max_gap_s=0.01)).sum())
     2
     """
-    from imubio.signals import _check_fs
+    from imubio.signals.sampling import _check_fs
 
     fs = _check_fs(fs)
     x = np.asarray(x, dtype=float)

@@ -207,7 +207,7 @@ def test_residual_analysis_close_to_the_filtered_residual_away_from_the_ends():
 @pytest.mark.parametrize("order", [1, 2, 3, 4])
 def test_residual_stop_gain_is_scipys_frequency_response(order):
     """(1 − G)² with G = |H|² of the designed sections, from scipy's sosfreqz."""
-    from imubio.signals import _stop_gain_squared
+    from imubio.signals.residuals import _stop_gain_squared
 
     fs, grid = 250.0, np.array([1.0, 6.0, 40.0])
     f = np.linspace(0.1, 124.0, 500)
