@@ -14,12 +14,16 @@ untouched; ``cohort STUDIES... --out DIR`` runs many studies and tabulates them;
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
 
 from imubio import __version__
 from imubio.errors import ImubioError
+
+# Each command imports what it runs inside its own function: `imubio --help`, `inspect` and
+# `check` start without the chains', Jupyter's or Dask's imports (about 2 s on this machine).
 
 
 def _quiet_broken_pipe() -> int:
@@ -37,8 +41,6 @@ def _quiet_broken_pipe() -> int:
 def _say_warnings(out: Path) -> None:
     """Print the run's warnings (``results.json``'s) on stderr: a mirrored segment frame or a
     dead channel must not wait in a file for the user to open it (printed even with --quiet)."""
-    import json
-
     try:
         warned = json.loads((out / "results.json").read_text(encoding="utf-8")).get("warnings") or []
     except (OSError, ValueError):
@@ -198,8 +200,6 @@ def _inspect(args, parser) -> int:
     from imubio.study.inspect_files import inspect_any, inspect_json
 
     if args.json:
-        import json
-
         print(json.dumps(inspect_json(args.file), indent=2, ensure_ascii=False))
         return 0
     text = inspect_any(args.file)

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from imubio.errors import DegenerateInputError
+from imubio.rotations import skew
 
 __all__ = ["CentreHeading", "HingeAxes", "HingeHeading", "centre_heading", "hinge_axes", "hinge_heading",
            "hinge_residual", "point_along"]
@@ -376,7 +377,6 @@ class CentreHeading:
 def _rate_matrices(omega_S: NDArray, omega_dot_S: NDArray) -> NDArray:
     """K = [ω̇]× + [ω]×[ω]× (N, 3, 3): the specific force at a point o fixed in the sensor's body is
     f + K o (the paper's eq. 6)."""
-    from imubio.rotations import skew
 
     S = skew(omega_S)
     return skew(omega_dot_S) + S @ S
@@ -454,7 +454,7 @@ def centre_heading(R_E1_S1: ArrayLike, f1_S1: ArrayLike, omega1_S1: ArrayLike, o
     >>> round(float(np.degrees(fit.turn_rad)), 6), np.round(fit.o2_S2, 6) + 0.0
     (40.0, array([ 0.02,  0.12, -0.04]))
     """
-    from scipy.optimize import minimize_scalar
+    from scipy.optimize import minimize_scalar  # scipy.optimize only for the heading search
 
     arrays = [np.asarray(a, float) for a in (R_E1_S1, f1_S1, omega1_S1, omega_dot1_S1,
                                              R_E2_S2, f2_S2, omega2_S2, omega_dot2_S2)]

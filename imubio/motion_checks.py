@@ -32,6 +32,7 @@ import warnings
 
 import numpy as np
 
+from imubio import kinematics, rotations
 from imubio._rows import column_means, row_norms, row_squares, rows_finite, select_rows
 from imubio.errors import DataQualityWarning, DegenerateInputError, ImubioError, StudyError
 from imubio.units import LOCAL_GRAVITY, STANDARD_GRAVITY
@@ -157,7 +158,7 @@ def _lag_scan_uniform(t_ref, m_ref, t_imu, m_imu, lags) -> np.ndarray | None:
     same pairs and interpolated values as the loop, so the same r up to rounding
     (the grid's times differ from ``t_ref + lag`` by ~1e-15 s).
     """
-    from scipy.fft import irfft, next_fast_len, rfft
+    from scipy.fft import irfft, next_fast_len, rfft  # scipy.fft only for the FFT lag scan
 
     n, step = t_ref.size, float(lags[1] - lags[0]) if lags.size > 1 else 0.0
     if n < 20 or step <= 0 or not np.allclose(np.diff(lags), step, rtol=1e-9, atol=0):
@@ -206,7 +207,6 @@ def _best(t_ref, m_ref, t_imu, m_imu, window_s: float, step_s: float):
 
 
 def _omega_from_quaternions(q: np.ndarray, fs: float) -> np.ndarray:
-    from imubio import kinematics, rotations
 
     q = np.asarray(q, float)
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
@@ -307,7 +307,7 @@ def _gain(t_ref, m_ref, t_imu, m_imu, lag) -> float:
 
 def _fit_rel(a: np.ndarray, b: np.ndarray) -> float:
     """RMS residual of the best rotation (offsets removed) mapping ``a`` onto ``b``, over rms |b|."""
-    from scipy.spatial.transform import Rotation
+    from scipy.spatial.transform import Rotation  # scipy.spatial only for this fit
 
     ok = rows_finite(a, b)
     a, b = select_rows(a, ok), select_rows(b, ok)

@@ -11,10 +11,14 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
+from imubio import __version__
 from imubio.suite import MARKER, SuiteError, shipped, shipped_files
+from imubio.twin import TwinConfig, generate
+from imubio.twin.writer import KNEE_CONFIG
 
 __all__ = ["init"]
 
@@ -42,11 +46,6 @@ def init(folder: str | os.PathLike, *, config=None, progress: bool = True) -> Pa
     SuiteError
         ``folder`` is a file or holds files, or cannot be written.
     """
-    import sys
-
-    from imubio import __version__
-    from imubio.twin import TwinConfig, generate
-    from imubio.twin.writer import KNEE_CONFIG
 
     out = Path(folder).absolute()
     if out.exists() and not out.is_dir():

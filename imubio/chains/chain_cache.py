@@ -21,6 +21,8 @@ import pickle
 import warnings
 from pathlib import Path
 
+from imubio import __version__
+from imubio.chains import pipeline
 from imubio.contract import ChainResult
 
 __all__ = ["ENV", "study_key", "compute", "load", "chain_result"]
@@ -31,7 +33,6 @@ _PACKAGE = Path(__file__).resolve().parents[1]  # all of imubio: any change to t
 
 
 def _library_digest() -> bytes:
-    from imubio import __version__
 
     h = hashlib.sha256(__version__.encode())
     for path in sorted(_PACKAGE.rglob("*.py")):
@@ -55,7 +56,6 @@ def compute(study, path: str | os.PathLike, progress: bool = False) -> ChainResu
 
     Warnings are raised as they arise (the caller sees them) and stored for :func:`load`.
     """
-    from imubio.chains import pipeline
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -95,6 +95,5 @@ def chain_result(study) -> ChainResult:
     cached = load(study)
     if cached is not None:
         return cached
-    from imubio.chains import pipeline
 
     return pipeline.run(study)

@@ -28,7 +28,11 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from imubio import kinematics, markers, rotations, signals
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError
+from imubio.files.c3d import read_c3d
+from imubio.sensor import flat_top_mask
+from imubio.study.recordings import load_imu, load_markers, load_pose, parsed, sensor_specs
 
 __all__ = ["ClockOffset", "find_offset", "offset_for", "rising_edge", "trial_imu", "GRID_HZ", "CUTOFF_HZ",
            "STILL_DPS", "MIN_R", "SPEED_RATIO"]
@@ -62,7 +66,6 @@ class ClockOffset:
 
 def _grid(time: np.ndarray, speed: np.ndarray, fs: float):
     """``speed`` on a uniform grid of :data:`GRID_HZ` from ``time[0]``, low-passed; NaN → mean."""
-    from imubio import signals
 
     n = int(np.floor((time[-1] - time[0]) * GRID_HZ)) + 1
     tg = time[0] + np.arange(n) / GRID_HZ
@@ -79,7 +82,6 @@ def _grid(time: np.ndarray, speed: np.ndarray, fs: float):
 
 def _smooth(speed: np.ndarray, fs: float) -> np.ndarray:
     """|ω| low-passed at :data:`CUTOFF_HZ`, zero-phase, stretch by stretch between gaps."""
-    from imubio import signals
 
     x = np.asarray(speed, float)
     if fs <= 2.5 * CUTOFF_HZ:
@@ -109,9 +111,7 @@ def find_offset(t_imu: np.ndarray, speed_imu: np.ndarray, fs_imu: float,
     >>> print(f"{found.offset_s:.4f} s")
     1234.5678 s
     """
-    from scipy.signal import correlate, correlation_lags
-
-    from imubio import signals
+    from scipy.signal import correlate, correlation_lags  # scipy.signal only for a clock found by correlation
 
     ti, si = _grid(t_imu, speed_imu, fs_imu)
     to, so = _grid(t_optical, speed_optical, fs_optical)
@@ -181,8 +181,6 @@ def rising_edge(time: np.ndarray, pulse: np.ndarray, where: str) -> float:
 
 def _sync_offset(study, rec, sig) -> ClockOffset:
     """The offset from a pulse both systems recorded (``imu.sync_column``, ``imu.optical_sync``)."""
-    from imubio.files.c3d import read_c3d
-    from imubio.study.recordings import parsed
 
     if rec.c3d is None:
         raise DegenerateInputError(f"trial {rec.name!r}: imu.optical_sync names a C3D analog channel, but the "
@@ -200,9 +198,6 @@ def _gyro_speed(sig, imu, sensor_cal=None) -> np.ndarray:
     and axes move the lag by a millisecond), else SI as is or volts and counts by the nominal
     scale with each axis' median removed (the still parts of a trial carry the bias). NaN where
     an axis is clipped flat (and :data:`CLIP_GUARD_S` around it): a clipped |ω| pulls the lag."""
-    from imubio import signals
-    from imubio.sensor import flat_top_mask
-    from imubio.study.recordings import sensor_specs
 
     g = np.asarray(sig.gyro_raw, float)
     if sensor_cal is not None:
@@ -244,8 +239,6 @@ def _optical_speed(study, rec):
     """(time, fs, |ω| [rad/s]) of the markers' segment: a rigid fit of its cluster, or of its
     landmarks when it has no cluster of three (any frame fixed to the segment turns alike); a
     rigid body's pose table as it is."""
-    from imubio import kinematics, markers, rotations, signals
-    from imubio.study.recordings import load_markers, load_pose
 
     if study.segment.kind == "rigid_body":
         time, fs, q = load_pose(study, rec)
@@ -281,7 +274,6 @@ def trial_imu(study, rec, sensor_cal=None):
     """The IMU of a recording with markers, on the optical clock (``recordings.load_imu``'s
     ``ImuSignals`` with ``time`` shifted and ``clock`` saying how). ``sensor_cal``: the
     sensor's calibration (``characterisation.SensorCalibration``), if the chain has it."""
-    from imubio.study.recordings import load_imu
 
     sig = load_imu(study.imu, rec)
     if study.imu.clock == "optical":

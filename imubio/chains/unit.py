@@ -16,8 +16,10 @@ import numpy as np
 
 from imubio import characterisation
 from imubio.chains import checks
+from imubio.characterisation import noise
 from imubio.errors import CalibrationFileError, DegenerateInputError, StudyError
 from imubio.files import calibration_files
+from imubio.files.imu_files import read_label_column, read_section_list, sections_from_labels
 from imubio.files.run_folders import file_sha256
 from imubio.study import Study
 from imubio.study.recordings import ImuSignals, join, load_imu, sensor_specs
@@ -98,7 +100,6 @@ def session_sections(study: Study, samples: int) -> dict[str, slice] | None:
     From ``characterisation.sections`` (imucal's section list, JSON or CSV) or the
     ``characterisation.part_column`` of the session's CSV (imucal's annotated layout).
     """
-    from imubio.files.imu_files import read_label_column, read_section_list, sections_from_labels
 
     if study.sections is not None:
         sections = read_section_list(study.sections)
@@ -143,7 +144,6 @@ def characterise_noise(study: Study, sensor_cal: characterisation.SensorCalibrat
         The study has no ``[noise]`` recording, or it is under a minute long or not still
         (:func:`imubio.chains.checks.noise_record`; under ten minutes it warns).
     """
-    from imubio.characterisation import noise
 
     imu = noise_recording(study)
     if imu is None:

@@ -21,6 +21,9 @@ import numpy as np
 import pandas as pd
 
 from imubio import characterisation, rotations, signals
+from imubio.chains import orientation
+from imubio.chains.unit import characterise_noise
+from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
 from imubio.units import STANDARD_GRAVITY
 
 #: The accuracy each notebook must show on the twin (``docs/goals.md``, the "goal now" column).
@@ -288,13 +291,11 @@ def goal_figures(result) -> dict[str, float]:
     figures["com_force_rmse_mps2"] = float(pooled.loc["f_com_B", "rmse"])
     figures["com_force_r"] = float(pooled.loc["f_com_B", "r"])
     figures["delay_error_ms"] = abs(result.delay_gyro_s - truth["delay_gyro_s"]) * 1e3
-    from imubio.chains import orientation  # the outlook (07): the IMU alone against the markers
     table = orientation.outlook_table(orientation.outlook(result))
     natural = table.loc[[is_natural_trial(truth, name) for name in table.index]]
     figures["outlook_inclination_rmse_deg"] = float(natural["inclination_rmse_deg"].max())
     figures["outlook_com_rise_error_m"] = float(natural["com_rise_error_m"].abs().max())
     if study.noise and "noise" in truth:  # notebook 01's Allan deviation, when the study has a still recording
-        from imubio.chains.unit import characterise_noise
 
         figures.update(noise_goal_figures(noise_errors(characterise_noise(study, result.sensor_cal), truth)))
     return figures
@@ -305,7 +306,6 @@ def covered_pooled_metrics(result) -> pd.DataFrame:
     :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE` of their movement (a trial whose gyro clipped
     over most of its movement has metrics of its still parts only), as ``results.json`` pools them;
     over every trial when none covers that much."""
-    from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
 
     if not covering(result.comparisons, MIN_MOVEMENT_COVERAGE):
         return result.pooled_metrics()

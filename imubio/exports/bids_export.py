@@ -26,13 +26,20 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from imubio import __version__, rotations
+from imubio.chains import pipeline
+from imubio.errors import StudyError
 from imubio.files.run_folders import RUN_MANIFEST, Written, check_target, swap_into_place, target_lock, work_folder
+from imubio.run.timeseries import imu_table
+from imubio.study import Study
+from imubio.study.recordings import load_markers
+from imubio.study.session import Session, load_session
 
 __all__ = ["export_bids", "BIDS_VERSION"]
 
@@ -73,10 +80,6 @@ def export_bids(study, out_dir: str | os.PathLike, *, chains: dict | None = None
     StudyError
         The study's own files are in ``out_dir``; the study has no trials.
     """
-    from imubio.chains import pipeline
-    from imubio.errors import StudyError
-    from imubio.study import Study
-    from imubio.study.session import Session, load_session
 
     session = study if isinstance(study, Session) else load_session(study.path if isinstance(study, Study) else study)
     out = Path(out_dir)
@@ -97,7 +100,6 @@ def export_bids(study, out_dir: str | os.PathLike, *, chains: dict | None = None
 
 
 def _write(session, chains: dict, out: Path, progress: bool) -> list[str]:
-    from imubio.study.recordings import load_markers
 
     written = Written(out, "export", progress)
 
@@ -105,8 +107,6 @@ def _write(session, chains: dict, out: Path, progress: bool) -> list[str]:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")
         written(path)
-
-    import tomllib
 
     first = next(iter(session.studies.values()))
     doc = tomllib.loads(Path(session.path).read_text(encoding="utf-8"))
@@ -152,7 +152,6 @@ def _lag(chain, name: str) -> float:
 
 def _imu_tables(session, chains: dict, name: str):
     """(samples, channels, sidecar) of every sensor's calibrated IMU in its segment frame."""
-    from imubio.run.timeseries import imu_table
 
     columns, channels, fs, time = {}, [], None, None
     for sensor, chain in chains.items():

@@ -42,11 +42,14 @@ from pathlib import Path
 import numpy as np
 
 from imubio import rotations
+from imubio.chains import pipeline
+from imubio.chains.orientation import orientation_vqf
 from imubio.errors import StudyError
 from imubio.files.marker_files import write_trc
 from imubio.files.opensim_files import format_rotation, opensim_from_lab, write_orientations_sto
 from imubio.files.run_folders import RUN_MANIFEST, Written, check_target, swap_into_place, target_lock, work_folder
 from imubio.study import Study, load_study
+from imubio.study.recordings import load_markers
 
 __all__ = ["SegmentOrientations", "segment_orientations", "export_opensim", "MANIFEST"]
 
@@ -113,7 +116,6 @@ def segment_orientations(result, name: str, R_O_G: np.ndarray) -> SegmentOrienta
     R_O_G : ndarray, shape (3, 3)
         Lab frame to OpenSim's ground (:func:`imubio.files.opensim_files.opensim_from_lab`).
     """
-    from imubio.chains.orientation import orientation_vqf
 
     column = _column(result.study)
     # the outlook's filter (VQF, 6-D) on the calibrated IMU, carried into B by R_B_S
@@ -155,7 +157,6 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
     StudyError
         The study's own files are in DIR; the segment has no OpenSim body (``segment.opensim_body``).
     """
-    from imubio.chains import pipeline
 
     study = study if isinstance(study, Study) else load_study(study)
     column = _column(study)
@@ -182,7 +183,6 @@ def export_opensim(study: Study | str | os.PathLike, out_dir: str | os.PathLike,
 def _write_export(study: Study, result, out: Path, column: str, R_O_G, up_G, frame_note: str,
                   progress: bool) -> list[str]:
     """Every file of the export into ``out`` (the work folder); returns their names."""
-    from imubio.study.recordings import load_markers
 
     written = say = Written(out, "export", progress)
 

@@ -108,7 +108,7 @@ def write_session_model(path: str | Path, R_O_B: dict[str, np.ndarray], name: st
     KeyError
         A body that :data:`MODEL_BODIES` does not hold (the caller says so in words).
     """
-    import opensim as osim
+    import opensim as osim  # OpenSim is an optional extra
 
     path = Path(path)
     if path.exists():

@@ -27,9 +27,11 @@ Nothing here needs the ``opensim`` package; the tests check the files with it.
 
 from __future__ import annotations
 
+import io
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -233,9 +235,8 @@ def read_opensim_table(path: str | os.PathLike):
     >>> table["hip_flexion_r"].tolist(), table.attrs["in_degrees"]
     ([10.5, 11.0], True)
     """
-    import io
 
-    import pandas as pd
+    import pandas as pd  # pandas only for the DataFrame reader
 
     path = Path(path)
     meta, lines, start = _header_and_rows(path)
@@ -318,7 +319,6 @@ def write_mot(path: str | os.PathLike, time: Sequence[float], columns: Mapping[s
 
 
 def _xml_text(value) -> str:
-    from xml.sax.saxutils import escape
 
     return escape(str(value))
 

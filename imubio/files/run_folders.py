@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import json
 import os
 import shutil
 import sys
@@ -116,7 +117,6 @@ def write_manifest(folder: Path, kind: str) -> None:
 
     ``kind`` is the command that wrote the folder (``"run"`` or ``"cohort"``).
     """
-    import json
 
     top = folder / RUN_MANIFEST
     files = {p.relative_to(folder).as_posix(): file_sha256(p) for p in sorted(folder.rglob("*"))
@@ -149,7 +149,6 @@ def check_target(out: Path, kind: str = "run", inputs=()) -> None:
     the first file that is not the run's own or was changed since; the suite's own
     notebooks/figures/data folders are refused too.
     """
-    import json
 
     out = Path(out)
     resolved = out.resolve()

@@ -10,7 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from imubio.chains import chain_cache
 from imubio.report import figures
+from imubio.study import load_study
 from imubio.units import STANDARD_GRAVITY
 
 #: Significant digits of every printed number.
@@ -34,7 +36,6 @@ def open_study(path=None):
     it is and whether it has ground truth (the twin's; a lab's own study has none and
     its validation cells skip).
     """
-    from imubio.study import load_study
 
     setup()
     study = load_study(path)
@@ -47,9 +48,7 @@ def open_study(path=None):
 def chain_result(study):
     """``pipeline.run(study)``, computed once per ``imubio run`` / ``make reproduce`` and shared by
     its notebooks (:mod:`imubio.chains.chain_cache`); a notebook opened on its own computes it."""
-    from imubio.chains.chain_cache import chain_result
-
-    return chain_result(study)
+    return chain_cache.chain_result(study)
 
 
 def clocks(result) -> str:

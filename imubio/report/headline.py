@@ -12,6 +12,7 @@ so no number on the front page is typed or parsed back from a notebook's printed
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -118,7 +119,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--readme", type=Path, default=README, help="README to update (default: %(default)s)")
     parser.add_argument("--check", action="store_true", help="only check that README is current")
     args = parser.parse_args(argv)
-    import json
 
     try:
         doc = json.loads(args.results.read_text(encoding="utf-8"))

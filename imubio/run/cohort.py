@@ -11,6 +11,7 @@ goes to a working folder beside ``DIR`` and is moved into place when complete.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import sys
@@ -21,6 +22,8 @@ import pandas as pd
 
 from imubio import metrics, suite
 from imubio.errors import ImubioError
+from imubio.run import runner
+from imubio.run.results import trials_table
 from imubio.run.runner import (
     RUN_MARKER,
     RunError,
@@ -81,13 +84,10 @@ def expand_studies(items) -> list[tuple[str, Path]]:
 
 def _run_one(subject: str, study: str, out: str, notebooks: bool) -> dict:
     """One subject on a worker: run the study into ``out``; return its results.json content."""
-    import json
-
-    from imubio.run.runner import run_study
 
     try:
         # a subject that misses a goal by a hair is a result, not a failed run
-        run_study(study, out, jobs=1, progress=False, notebooks=notebooks, assert_goals=False)
+        runner.run_study(study, out, jobs=1, progress=False, notebooks=notebooks, assert_goals=False)
     except ImubioError as err:  # returned, not raised: the worker would log a traceback
         return {"error": str(err)}
     except Exception as err:  # noqa: BLE001 - not an input error imubio knows: said, not a traceback
@@ -139,7 +139,6 @@ def cohort_table(docs: dict[str, dict]) -> pd.DataFrame:
     >>> cohort_table({"subject_01": doc})[["subject", "trial", "omega_B_rmse_deg_s"]].values.tolist()
     [['subject_01', 't1', 0.5]]
     """
-    from imubio.run.results import trials_table
 
     frames = [trials_table(doc).assign(subject=subject) for subject, doc in docs.items()]
     table = pd.concat(frames, ignore_index=True)
@@ -236,7 +235,7 @@ def outliers(table: pd.DataFrame, k: float = 3.0) -> pd.DataFrame:
 
 # ------------------------------------------------------------------------ running a cohort
 def _client(workers: int | None, scheduler: str | None):
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client, LocalCluster  # Dask only for a cohort (1–2 s to import)
 
     if scheduler:
         return Client(scheduler), None
@@ -268,7 +267,7 @@ def run_cohort(studies, out, *, workers: int | None = None, scheduler: str | Non
         A subject's run failed (the message names the subject, notebook and cell; no
         ``out`` is written), another run is writing ``out``, or Ctrl-C.
     """
-    from tqdm.auto import tqdm
+    from tqdm.auto import tqdm  # tqdm only with progress on
 
     subjects = expand_studies(studies)
     out = Path(out).absolute()
@@ -278,7 +277,7 @@ def run_cohort(studies, out, *, workers: int | None = None, scheduler: str | Non
         client = cluster = None
         try:
             client, cluster = _client(workers, scheduler)
-            from dask.distributed import as_completed
+            from dask.distributed import as_completed  # Dask only for a cohort
 
             futures = {client.submit(_run_one, name, str(study), str(work / name), notebooks,
                                      key=f"imubio-{name}-{os.getpid()}", pure=False): name
@@ -312,7 +311,6 @@ def run_cohort(studies, out, *, workers: int | None = None, scheduler: str | Non
             kinds = {name: doc.get("alignment", "static_poses") for name, doc in docs.items()}
             table = cohort_table({name: docs[name] for name, _ in subjects if name in docs})
             if failed:
-                import json
 
                 (work / "failed.json").write_text(json.dumps(failed, indent=2, ensure_ascii=False) + "\n",
                                                   encoding="utf-8")

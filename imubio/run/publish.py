@@ -27,7 +27,7 @@ PIXEL_TOLERANCE = 2
 
 
 def _pixels(png: bytes) -> np.ndarray:
-    from PIL import Image
+    from PIL import Image  # Pillow only when figures are compared
 
     with Image.open(io.BytesIO(png)) as im:
         return np.asarray(im.convert("RGBA"), dtype=np.int16)
@@ -115,7 +115,7 @@ def keep_stored_images(new_path: Path, stored_path: Path) -> bool:
             changed = True
     if not changed:
         return False
-    import nbformat
+    import nbformat  # nbformat only for notebooks
 
     nbformat.write(nbformat.from_dict(new), str(new_path))
     return new_path.read_text(encoding="utf-8") == stored_text

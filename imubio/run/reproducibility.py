@@ -177,7 +177,7 @@ def table_differences(a: str | Path, b: str | Path) -> list[Difference]:
     ...     [(d.path, d.within) for d in table_differences(x, y)]
     [('y.csv/f_com_B_x[0]', True)]
     """
-    import numpy as np
+    import numpy as np  # numpy only for arrays (the comparison of plain numbers runs without it)
 
     a, b = Path(a), Path(b)
     text_a, text_b = a.read_text(encoding="utf-8"), b.read_text(encoding="utf-8")

@@ -28,6 +28,9 @@ import numpy as np
 import pandas as pd
 
 from imubio.chains import pipeline
+from imubio.chains.joint_imu import joint_figures
+from imubio.chains.unit import calibration_figures, write_session_calibration
+from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
 from imubio.contract import TRIAL_KEYS, ChainResult
 from imubio.run import reproducibility
 
@@ -69,7 +72,6 @@ def characterisation_results(study, folder: str | Path | None = None) -> dict:
     ``folder`` is given, ``calibration_files``: ``calibration.json`` and
     ``calibration_imucal.json`` written there (:func:`imubio.chains.unit.write_session_calibration`).
     """
-    from imubio.chains.unit import calibration_figures
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -90,7 +92,6 @@ def characterisation_results(study, folder: str | Path | None = None) -> dict:
         "warnings": [relative_text(str(w.message), Path(study.path).parent) for w in caught],
     }
     if folder is not None:
-        from imubio.chains.unit import write_session_calibration
 
         paths = write_session_calibration(study, folder, cal)
         doc["calibration_files"] = [p.name for p in paths]
@@ -158,7 +159,6 @@ def study_results(result: ChainResult, *, movement_coverage: bool = True) -> dic
 def _add_movement_coverage(result, doc: dict) -> None:
     """Each trial's movement coverage, a warning for each below the floor, and the pooled
     metrics over the trials that cover enough (``study_results(movement_coverage=True)``)."""
-    from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
 
     for name, c in result.comparisons.items():
         doc["trials"][name]["movement_coverage"] = c.movement_coverage
@@ -184,7 +184,6 @@ def session_results(session, chains: dict, joint_trials: dict | None = None) -> 
     with its sensor). ``chains``: each sensor's chain result; ``joint_trials``:
     :func:`imubio.chains.joint_imu.compare_session`'s.
     """
-    from imubio.chains.joint_imu import joint_figures
 
     sensors = {name: study_results(chains[name]) for name in session.sensors}
     specs = {j.name: j for j in session.joints}

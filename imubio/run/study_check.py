@@ -13,7 +13,11 @@ import warnings
 
 import numpy as np
 
+from imubio.chains import checks
+from imubio.chains.clocks import offset_for
 from imubio.errors import ImubioError, LabelError
+from imubio.study.recordings import load_imu, load_markers
+from imubio.study.session import load_session
 from imubio.units import STANDARD_GRAVITY
 
 __all__ = ["check_study"]
@@ -30,7 +34,6 @@ def check_study(path: str | os.PathLike) -> tuple[bool, list[str]]:
     >>> ok, lines[-1]
     (True, 'imubio check: no problem found; run it: imubio run data/study.toml --out DIR')
     """
-    from imubio.study.session import load_session
 
     try:
         session = load_session(path)
@@ -61,13 +64,11 @@ def check_study(path: str | os.PathLike) -> tuple[bool, list[str]]:
 
 
 def _lists(study) -> None:
-    from imubio.chains import checks
 
     checks.recording_lists(study)
 
 
 def _labels(study) -> None:
-    from imubio.chains import checks
 
     if study.segment.kind != "rigid_body" and (study.poses or study.sit_to_stand or study.trials):
         checks.segment_labels(study)
@@ -75,8 +76,6 @@ def _labels(study) -> None:
 
 def _recording(study, kind: str, rec) -> str:
     """One recording read as the chain reads it; a line of what was found."""
-    from imubio.chains.clocks import offset_for
-    from imubio.study.recordings import load_imu, load_markers
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -11,11 +11,17 @@ from __future__ import annotations
 
 import csv
 import os
+import re
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from imubio.errors import ImubioError
+from imubio.files.c3d import inspect_report
+from imubio.files.marker_files import read_trc
+from imubio.files.vendor_files import VENDORS, match_vendor, read_vendor
+from imubio.study.session import load_session
 from imubio.units import STANDARD_GRAVITY
 
 #: Lines read from a text table to describe it (the whole file is not needed).
@@ -42,10 +48,8 @@ def inspect_any(path: str | os.PathLike) -> str:
     suffix = path.suffix.lower()
     head = path.read_bytes()[:512]
     if suffix == ".c3d" or (len(head) > 1 and head[1] == 0x50 and suffix not in (".csv", ".txt", ".toml")):
-        from imubio.files.c3d import inspect_report
 
         return inspect_report(path)
-    from imubio.files.vendor_files import match_vendor
 
     vendor = match_vendor(path) if suffix not in (".trc", ".toml") else None
     if vendor is not None:
@@ -66,7 +70,6 @@ def inspect_json(path: str | os.PathLike) -> dict:
     """:func:`inspect_any` for scripts: ``file``, ``kind``, ``report`` (the text), and for a
     vendor's file ``vendor``, ``rate_hz``, ``samples``, ``clock``, ``channels`` and ``imu_lines``
     (the ``[imu]`` lines to paste)."""
-    from imubio.files.vendor_files import match_vendor
 
     path = Path(path)
     text = inspect_any(path)
@@ -82,9 +85,6 @@ def inspect_json(path: str | os.PathLike) -> dict:
 def _vendor(path: Path, vendor: str) -> tuple[str, dict]:
     """What a vendor's reader makes of ``path`` and the ``[imu]`` lines that read it: the report,
     and the same facts for scripts (empty when the file does not read as the vendor's)."""
-    import warnings
-
-    from imubio.files.vendor_files import VENDORS, read_vendor
 
     spec = VENDORS[vendor]
     out = [f"File: {path}", f"Kind: {spec.label} (imu.source = \"{vendor}\")"]
@@ -129,7 +129,6 @@ def _vendor(path: Path, vendor: str) -> tuple[str, dict]:
 
 def _first_device(path: Path, vendor: str, message: str) -> str | None:
     """The first sensor a 'several sensors' message names (APDM's id), to show one of them."""
-    import re
 
     if vendor == "apdm":
         m = re.search(r"among ([^ ,(]+)", message)
@@ -245,7 +244,7 @@ def _clock_of(name: str, col: np.ndarray) -> tuple[str, list[str]] | None:
 
 # ------------------------------------------------------------------------------ HDF5, TRC, study
 def _hdf5(path: Path) -> str:
-    import h5py
+    import h5py  # h5py only for an HDF5 file
 
     out = [f"File: {path}", "Kind: HDF5"]
     rates = []
@@ -278,7 +277,6 @@ def _hdf5(path: Path) -> str:
 
 
 def _trc(path: Path) -> str:
-    from imubio.files.marker_files import read_trc
 
     trial = read_trc(path)
     seen = np.isfinite(trial.points[..., 0])
@@ -291,7 +289,6 @@ def _trc(path: Path) -> str:
 
 
 def _study(path: Path) -> str:
-    from imubio.study.session import load_session
 
     session = load_session(path)    # a bad study says what is wrong, as imubio run would
     out = [f"File: {path}", f"Kind: study file: {session.name!r}, read as `imubio run` reads it"]

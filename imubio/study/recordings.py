@@ -33,6 +33,7 @@ from imubio.files.imu_files import (
     require_finite,
     uniform_rate,
 )
+from imubio.files.marker_files import read_marker_csv, read_trc
 from imubio.files.vendor_files import read_vendor
 from imubio.study import ImuSpec, Recording
 from imubio.units import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS
@@ -290,7 +291,6 @@ def load_markers(recording: Recording) -> Trial:
     Every path gives the same :class:`~imubio.files.c3d.Trial`: points in metres in the lab
     frame, NaN where a marker is not seen (:mod:`imubio.files.marker_files` for the text formats).
     """
-    from imubio.files.marker_files import read_marker_csv, read_trc
 
     if recording.trc is not None:
         trial = parsed(read_trc, recording.trc)

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from imubio.markers import segment_frame
+from imubio.joints import joint_rotation
+from imubio.markers import segment_frame, shank_frame
 from imubio.twin.config import TwinConfig
 
 #: Radians per degree.
@@ -175,7 +176,6 @@ def thigh_rotation(theta, abd, rot, m):
 def shank_geometry(config: TwinConfig, geo: Geometry) -> Geometry:
     """The shank's landmarks, cluster and sensor in K, and its study frame B (ISB tibia,
     :func:`imubio.markers.shank_frame`); the thigh's fields are reused with A read as K."""
-    from imubio.markers import shank_frame
 
     ls, m = geo.shank_length, config.mirror
     lm = {"LM": np.array([-0.008, -ls, 0.034 * m]), "MM": np.array([0.004, -ls + 0.012, -0.036 * m]),
@@ -206,7 +206,6 @@ def knee_centre_A(geo: Geometry) -> np.ndarray:
 def shank_pose_fn(thigh_pose, knee_deg, geo: Geometry, config: TwinConfig):
     """Shank pose ``t -> (R_W_K, p_W_K)`` hanging from ``thigh_pose`` at the knee, the knee's
     JCS angles ``knee_deg(t) -> (N, 3)`` [°] (flexion, adduction, internal rotation)."""
-    from imubio.joints import joint_rotation
 
     knee = knee_centre_A(geo)
 

@@ -172,7 +172,7 @@ def generate_cohort(out_dir, n: int, seed: int = DEFAULT_SEED, progress: bool = 
     list of Path
         Each subject's ``study.toml``, in order.
     """
-    from tqdm import tqdm
+    from tqdm import tqdm  # tqdm only with progress on
 
     configs = cohort_configs(n, seed, **overrides)
     out = Path(out_dir)

@@ -11,11 +11,11 @@ from imubio.twin.sensors import lab_frame
 
 def sts_figure(config, geo, recs, out):
     """Thigh angle, angular velocity and COM trajectory of the sit-to-stand trials."""
-    import matplotlib
+    import matplotlib  # matplotlib only when the twin draws its figure
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     try:
-        from imubio.report import figures
+        from imubio.report import figures  # with matplotlib, only when the twin draws
         figures.apply_style()
     except ImportError:  # pragma: no cover
         figures = None

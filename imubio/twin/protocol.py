@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from imubio.joints import joint_angles
 from imubio.twin.body import (
     DEG,
     Geometry,
@@ -317,7 +318,6 @@ def _add_shank(config, geo, shank, rec, pose_t, t_start, t_p, t_i, with_anatomy)
     JCS angles as a function of the motion's time [°], and the shank's own random stream
     (the thigh's draws are left as they were).
     """
-    from imubio.joints import joint_angles
 
     sgeo, sunit, knee_deg, rng = shank
     spose = shank_pose_fn(pose_t, lambda t: knee_deg(t - t_start), geo, config)
@@ -377,7 +377,6 @@ def _characterisation(config, unit, rng):
     t_start, t_p, t_i = _times(config, duration)
     def pose_t(t):
         return pose(t - t_start)
-
 
     def sensor_signals(t):
         R, p, om, omd, acc = rigid_body_kinematics(pose_t, t)

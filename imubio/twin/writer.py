@@ -19,11 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import StudyError
+from imubio.files.c3d import Trial, write_c3d
 from imubio.files.run_folders import file_sha256
-from imubio.twin.body import DEG, geometry
+from imubio.run.reproducibility import file_differences
+from imubio.twin.body import DEG, geometry, shank_geometry
 from imubio.twin.config import TwinConfig, named_rng
+from imubio.twin.figure import sts_figure
 from imubio.twin.protocol import simulate_recordings
-from imubio.twin.sensors import draw_unit, lab_frame
+from imubio.twin.readme import render_readme
+from imubio.twin.sensors import draw_unit, fold_factor, lab_frame
 
 #: Written last into every folder the twin writes: each file's SHA-256.
 MANIFEST = "twin_manifest.json"
@@ -67,7 +71,6 @@ def _write_csv(path, header, rows, fmts):
 
 
 def _write_recording(config, out, rec):
-    from imubio.files.c3d import Trial, write_c3d
     written = []
     channels = rec.channels or list(config.accel_labels) + list(config.gyro_labels)
     n = rec.points.shape[0]
@@ -322,7 +325,6 @@ def _noise_truth(config, unit, recs):
     sampling's aliasing of the single-pole output (√fold), plus the ADC's quantisation
     (LSB²/12 spread over 0–imu_rate/2); block means keep the low-frequency density.
     """
-    from imubio.twin.sensors import fold_factor
     still = next((r for r in recs if r.kind == "still"), None)
     if still is None:
         return {}
@@ -450,7 +452,6 @@ def _keep_agreeing(out: Path, tmp: Path, rel: list[str]) -> None:
     """Keep, byte for byte, each table or JSON file of the twin's earlier output (unchanged since,
     :func:`check_target`) that the new one equals within its quantities' tolerances
     (:mod:`imubio.run.reproducibility`): another CPU's rounding must not rewrite ``data/``."""
-    from imubio.run.reproducibility import file_differences
 
     for name in rel:
         before, now = out / name, tmp / name
@@ -509,8 +510,6 @@ def write_into_place(out: Path, fill) -> list[str]:
 def write_study(root: Path, config: TwinConfig, say, **readme) -> list[str]:
     """Simulate the study and write it into ``root``; returns paths relative to ``root``.
     ``readme`` passes the README's ``title`` and ``regenerate`` command."""
-    from imubio.twin.figure import sts_figure
-    from imubio.twin.readme import render_readme
 
     (root / "truth").mkdir(parents=True, exist_ok=True)
     geo = geometry(config)
@@ -525,7 +524,6 @@ def write_study(root: Path, config: TwinConfig, say, **readme) -> list[str]:
 
     shank = None
     if config.shank:
-        from imubio.twin.body import shank_geometry
         shank = (shank_geometry(config, geo), draw_unit(config, named_rng(config, "shank sensor unit")))
     recs = []
     names = {"pose": [], "sts": [], "still": []}

@@ -91,7 +91,7 @@ def orientation_vqf(gyr_S: ArrayLike, acc_S: ArrayLike, fs: float, mag_S: ArrayL
     >>> bool(abs(tilt - np.degrees(0.2)) < 0.2)
     True
     """
-    from vqf import VQF, offlineVQF
+    from vqf import VQF, offlineVQF  # vqf only for VQF
 
     gyr, acc, mag = _sensor_arrays(gyr_S, acc_S, fs, mag_S)
     if offline:
@@ -164,7 +164,7 @@ def orientation_madgwick(gyr_S: ArrayLike, acc_S: ArrayLike, fs: float, mag_S: A
     >>> bool(abs(tilt - np.degrees(0.2)) < 0.2)
     True
     """
-    from ahrs.filters import Madgwick
+    from ahrs.filters import Madgwick  # ahrs only for Madgwick (0.5 s to import)
 
     gyr, acc, mag = _sensor_arrays(gyr_S, acc_S, fs, mag_S)
     kwargs = {} if gain is None else {"gain": float(gain)}

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from imubio import rotations, suite
 from imubio.chains.orientation.filters import orientation_madgwick, orientation_vqf
 from imubio.errors import DegenerateInputError, LabelError, StudyError, TableError
+from imubio.files.imu_files import TableLayout, read_imu_hdf5, read_pose_hdf5, read_pose_table
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -182,7 +183,6 @@ def load_broad(path: str | Path) -> BroadTrial:
     StudyError
         A missing file, dataset or column (named), or arrays of different lengths.
     """
-    from imubio.files.imu_files import TableLayout, read_imu_hdf5, read_pose_hdf5, read_pose_table
 
     path = Path(path)
     if not path.is_file():
@@ -246,7 +246,7 @@ def broad_scores(trial: BroadTrial, estimates: dict[str, np.ndarray]) -> pd.Data
     6-D estimates (label containing ``6-D``) are scored after removing their constant
     heading offset (:func:`heading_offset`), since they have no heading reference.
     """
-    import pandas as pd
+    import pandas as pd  # pandas only for the tables
 
     rows = {label: orientation_rmse(q, trial.q_ref, trial.movement, remove_heading="6-D" in label)
             for label, q in estimates.items()}
@@ -255,7 +255,7 @@ def broad_scores(trial: BroadTrial, estimates: dict[str, np.ndarray]) -> pd.Data
 
 def broad_published(name: str) -> pd.DataFrame:
     """:data:`BROAD_PUBLISHED` for one trial, as a table like :func:`broad_scores`'."""
-    import pandas as pd
+    import pandas as pd  # pandas only for the tables
 
     rows = {f: dict(zip(("total_rmse_deg", "heading_rmse_deg", "inclination_rmse_deg"), v, strict=True))
             for (t, f), v in BROAD_PUBLISHED.items() if t == name}

@@ -22,9 +22,12 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import cumulative_trapezoid
 
 from imubio import rotations, signals
+from imubio.chains.clocks import trial_imu
 from imubio.chains.orientation.filters import orientation_madgwick, orientation_vqf
 from imubio.chains.orientation.scoring import error_angles
+from imubio.comparison import EDGE_S
 from imubio.errors import DegenerateInputError, StudyError
+from imubio.rests import find_rests
 from imubio.units import LOCAL_GRAVITY
 
 if TYPE_CHECKING:
@@ -288,9 +291,6 @@ def outlook_trial(result, name: str, *, method: str = "vqf", gravity: str = "res
 def _outlook_trials(result, name: str, method: str, gravities: tuple[str, ...]) -> dict[str, OutlookTrial]:
     """:func:`outlook_trial` under each gravity model in ``gravities``: the file, the filter, the
     inclinations and the heading once; the strapdown and the COM once a model."""
-    from imubio.chains.clocks import trial_imu
-    from imubio.comparison import EDGE_S
-    from imubio.rests import find_rests
 
     recs = {r.name: r for r in result.study.sit_to_stand}
     if name not in recs:
@@ -378,6 +378,6 @@ def outlook_by_gravity(result, gravities: tuple[str, ...] = ("rests", "constant"
 
 def outlook_table(trials: dict[str, OutlookTrial]) -> pd.DataFrame:
     """One row per trial: :meth:`OutlookTrial.metrics` (inclination in °, COM in m)."""
-    import pandas as pd
+    import pandas as pd  # pandas only for the table (the filters run without it)
 
     return pd.DataFrame({n: t.metrics() for n, t in trials.items()}).T.rename_axis("trial")

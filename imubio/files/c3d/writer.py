@@ -17,6 +17,7 @@ import os
 import struct
 import warnings
 from collections.abc import Sequence
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -99,9 +100,8 @@ def encode_c3d(trial: Trial, units: str = "mm") -> bytes:
     skipped, and ANALOG:RATE is the float32 at or just above apf x POINT:RATE
     (ezc3d truncates the ratio; read_c3d and ``c3d`` round it).
     """
-    from io import BytesIO
 
-    import c3d
+    import c3d  # the c3d package only when writing
 
     n_frames, n_points, n_analog, apf = _check_writable(trial, units)
     unit_per_m = 1000.0 if units == "mm" else 1.0
