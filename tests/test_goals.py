@@ -24,13 +24,13 @@ def test_goals_every_figure_of_merit_passes(result):
 
 
 def test_goals_saturated_samples_flagged_and_left_out(result):
-    saturation = validation.saturation_check(result.study, result.comparisons)
+    saturation = validation.saturation_check(result.study.truth(), result.comparisons)
     assert saturation["truly saturated"].sum() > 0  # the fast trial does clip
     assert (saturation["missed"] == 0).all() and (saturation["in the metrics"] == 0).all()
 
 
 def test_goals_natural_trials_are_the_goal_population(result):
-    errors = validation.marker_omega_errors(result.study, result.markers)
+    errors = validation.marker_omega_errors(result.study.truth(), result.markers)
     assert errors["natural"].sum() >= 3  # the twin's three natural-speed trials (data/README.md)
 
 

@@ -196,8 +196,8 @@ def test_run_pairs_trials_by_name_when_one_is_left_out():
     fewer = dataclasses.replace(study, sit_to_stand=study.sit_to_stand[1:])
     full, part = pipeline.run(study), pipeline.run(fewer)
     assert sorted(part.comparisons) == sorted(r.name for r in fewer.sit_to_stand)
-    errors_full = validation.marker_omega_errors(study, full.markers)
-    errors_part = validation.marker_omega_errors(fewer, part.markers)
+    errors_full = validation.marker_omega_errors(study.truth(), full.markers)
+    errors_part = validation.marker_omega_errors(fewer.truth(), part.markers)
     pd.testing.assert_frame_equal(errors_part, errors_full.loc[errors_part.index])
     assert errors_part["all axes [°/s]"].max() < 1.0  # a mis-paired truth would be tens of °/s
 

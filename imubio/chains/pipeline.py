@@ -728,7 +728,7 @@ class StudyResult(ChainResult):
                 doc["truth_errors"] = validation.goal_figures(self)
             doc["truth_errors"]["delay_gyro_true_s"] = truth["delay_gyro_s"]
             # the truly saturated gyro samples: in all, missed by the flagging, left in the metrics
-            saturation = validation.saturation_check(self.study, self.comparisons).sum()
+            saturation = validation.saturation_check(truth, self.comparisons).sum()
             doc["truth_errors"]["saturated_true_samples"] = int(saturation["truly saturated"])
             doc["truth_errors"]["saturated_missed_samples"] = int(saturation["missed"])
             doc["truth_errors"]["saturated_in_metrics_samples"] = int(saturation["in the metrics"])

@@ -24,6 +24,7 @@ from imubio import characterisation, rotations, signals
 from imubio.chains import orientation
 from imubio.chains.unit import characterise_noise
 from imubio.comparison import MIN_MOVEMENT_COVERAGE, covering
+from imubio.study.truth import TwinTruth
 from imubio.units import STANDARD_GRAVITY
 
 #: The accuracy each notebook must show on the twin (``docs/goals.md``, the "goal now" column).
@@ -242,30 +243,32 @@ def is_natural_trial(truth: dict, name: str) -> bool:
     return NATURAL_RISE_S[0] <= rise <= NATURAL_RISE_S[1]
 
 
-def marker_omega_errors(study, marker_trials: dict) -> pd.DataFrame:
+def marker_omega_errors(truth: TwinTruth, marker_trials: dict) -> pd.DataFrame:
     """RMSE of the markers' ω_B against the twin's true ω_B, per trial [°/s].
 
-    ``marker_trials`` maps trial names to ``pipeline.MarkerKinematics``. Columns: per axis
+    ``truth`` is the study's (``study.truth()``); ``marker_trials`` maps trial names to
+    ``pipeline.MarkerKinematics``. Columns: per axis
     and over all three axes together; ``natural`` marks the natural-speed trials (the
     goal's population).
     """
     rows = []
     for name, mk in marker_trials.items():
-        true = true_omega_at(truth_series(study.truth_series_path(study.recording(name))), mk.time)
+        true = true_omega_at(truth_series(truth.series_path(name)), mk.time)
         ok = np.isfinite(true).all(1) & np.isfinite(mk.omega_B).all(1)
         err = np.degrees(mk.omega_B[ok] - true[ok])
         rms = np.sqrt((err ** 2).mean(axis=0))
         rows.append({"trial": name, "x [°/s]": rms[0], "y [°/s]": rms[1], "z [°/s]": rms[2],
                      "all axes [°/s]": float(np.sqrt((err ** 2).mean())),
-                     "natural": is_natural_trial(study.truth(), name)})
+                     "natural": is_natural_trial(truth, name)})
     return pd.DataFrame(rows).set_index("trial")
 
 
-def saturation_check(study, comparisons: dict) -> pd.DataFrame:
-    """Per trial: truly saturated gyro samples, how many were missed, how many entered the metrics."""
+def saturation_check(truth: TwinTruth, comparisons: dict) -> pd.DataFrame:
+    """Per trial: truly saturated gyro samples, how many were missed, how many entered the metrics
+    (``truth``: the study's, ``study.truth()``)."""
     rows = []
     for name, c in comparisons.items():
-        series = truth_series(study.truth_series_path(study.recording(name)))
+        series = truth_series(truth.series_path(name))
         true_sat = series["gyro_saturated"].to_numpy() > 0
         rows.append({"trial": name, "truly saturated": int(true_sat.sum()),
                      "flagged": int(c.saturated.sum()), "missed": int((true_sat & ~c.saturated).sum()),
@@ -283,7 +286,7 @@ def goal_figures(result) -> dict[str, float]:
     worst = characterisation_errors(result.sensor_cal, truth).max()
     figures = {k: float(worst[k]) for k in worst.index}
     figures["R_B_S_error_deg"] = rotation_error_deg(result.segment_cal.R_B_S, truth)
-    errors = marker_omega_errors(study, result.markers)
+    errors = marker_omega_errors(truth, result.markers)
     figures["marker_omega_rmse_dps"] = float(errors.loc[errors["natural"], "all axes [°/s]"].max())
     pooled = covered_pooled_metrics(result)
     figures["gyro_omega_rmse_dps"] = float(pooled.loc["omega_B", "rmse"])

@@ -35,6 +35,7 @@ from imubio import suite
 from imubio.errors import StudyError
 from imubio.files.imu_files import TableLayout
 from imubio.study import study_schema
+from imubio.study.truth import TwinTruth
 from imubio.units import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS, STANDARD_GRAVITY
 
 #: The suite folder (:mod:`imubio.suite`) and its twin study, the notebooks' default.
@@ -288,11 +289,13 @@ class Study:
         files += [Path(p) for p in (self.ground_truth, self.calibration_file, self.sections) if p is not None]
         return list(dict.fromkeys(files))
 
-    def truth(self) -> dict | None:
-        """The ground-truth parameters (twin only), or None for a lab's own study."""
+    def truth(self) -> TwinTruth | None:
+        """The ground truth (twin only): its parameters and each trial's true series; None for a
+        lab's own study."""
         if self.ground_truth is None:
             return None
-        return json.loads(self.ground_truth.read_text())
+        return TwinTruth(json.loads(self.ground_truth.read_text()),
+                         {rec.name: self.truth_series_path(rec) for rec in self.sit_to_stand})
 
     def recording(self, name: str) -> Recording:
         """The sit-to-stand recording called ``name`` (a ``StudyError`` lists the names if none)."""
