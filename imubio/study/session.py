@@ -23,7 +23,10 @@ from pathlib import Path
 
 from imubio.errors import StudyError
 from imubio.joints import JOINTS
-from imubio.study import Study, parse_study, read_study_file, sensor_docs
+from imubio.study.locate import read_study_file
+from imubio.study.parse import parse_study
+from imubio.study.records import Study
+from imubio.study.sensors import sensor_docs
 
 __all__ = ["JointSpec", "Session", "load_session"]
 
