@@ -1,9 +1,12 @@
 """Study files (imubio.study): what a lab writes, and the errors it gets when it is wrong."""
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
+import imubio.study as study_package
 from imubio.errors import StudyError
 from imubio.study import DEFAULT_STUDY, load_study, study_path
 
@@ -204,12 +207,24 @@ def test_characterisation_only_study_needs_no_segment_or_trials(tmp_path):
 def test_the_key_reference_is_the_schemas():
     # docs/study_keys.md is written from the schema the reader checks keys against, so the
     # documented keys are the accepted ones: `python -m imubio.study.study_schema > docs/study_keys.md`
-    from imubio import study
     from imubio.study import study_schema
 
     page = (Path(__file__).resolve().parents[1] / "docs" / "study_keys.md").read_text(encoding="utf-8")
     assert page == study_schema.reference(), \
         "docs/study_keys.md is stale: python -m imubio.study.study_schema > docs/study_keys.md"
-    assert study.KEYS is study_schema.KEYS
+    assert study_package.KEYS is study_schema.KEYS
     for table, keys in study_schema.SCHEMA.items():
         assert all(text.strip() for text in keys.values()), table
+
+
+def test_importing_imubio_study_leaves_scipy_out_and_serves_the_session():
+    # imubio.study serves load_session on first use because the joints import scipy; a fresh
+    # interpreter shows what importing the package alone pulls in, then what the session brings
+    code = ("import sys; import imubio.study as s; before = 'scipy' in sys.modules; "
+            "from imubio.study import load_session; from imubio.study.session import load_session as own; "
+            "print(before, 'scipy' in sys.modules, load_session is own, s.Session is sys.modules["
+            "'imubio.study.session'].Session)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "True", "True", "True"]
+    with pytest.raises(AttributeError, match="no attribute 'load_sesion'"):
+        study_package.load_sesion  # noqa: B018 (a typo is an AttributeError, not a silent None)
