@@ -33,10 +33,11 @@ from imubio.study.records import (
 )
 from imubio.study.sensors import SENSOR_ENV, SENSOR_TABLES, sensor_docs
 from imubio.study.study_schema import KEYS
+from imubio.study.truth import TwinTruth
 
 __all__ = ["DEFAULT_STUDY", "EXACT_AXIS_DEFAULTS", "KEYS", "LANDMARKS", "MARKER_FILE_KEYS", "OPENSIM_BODIES",
            "PROJECT_ROOT", "SENSOR_ENV", "SENSOR_TABLES", "STATIC_POSE_KINDS", "ImuSpec", "JointSpec",
-           "OpticalSpec", "Recording", "SegmentSpec", "Session", "Study", "load_session", "load_study",
+           "OpticalSpec", "Recording", "SegmentSpec", "Session", "Study", "TwinTruth", "load_session", "load_study",
            "parse_study", "read_study_file", "sensor_docs", "study_path"]
 
 # the session's names, imported on first use: its joints (imubio.joints) bring scipy (~0.8 s),
