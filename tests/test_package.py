@@ -283,7 +283,7 @@ def test_init_writes_the_suite_and_refuses_a_folder_with_files(tmp_path):
     # The twin can be regenerated in place: the shipped data sets are kept beside it.
     from imubio.study.session import load_session
     from imubio.twin import generate
-    from imubio.twin.writer import other_datasets
+    from imubio.twin.folder import other_datasets
 
     assert load_session(out / "data" / "knee" / "study_knee.toml").sensors == ("thigh", "shank")
     assert other_datasets(out / "data") == ["cohort", "knee", "real"]

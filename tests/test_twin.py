@@ -21,7 +21,7 @@ from imubio.errors import ImubioError, StudyError
 from imubio.files.c3d import read_c3d
 from imubio.run.reproducibility import file_differences, summary
 from imubio.twin import MANIFEST, TwinConfig, cohort_configs, generate, generate_cohort
-from imubio.twin.writer import other_datasets
+from imubio.twin.folder import other_datasets
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 G = 9.81

@@ -34,6 +34,7 @@ draws do not depend on the others'.
 
 from imubio.twin.cohort import cohort_configs, generate_cohort
 from imubio.twin.config import TwinConfig
-from imubio.twin.writer import MANIFEST, check_target, generate
+from imubio.twin.folder import MANIFEST, check_target
+from imubio.twin.writer import generate
 
 __all__ = ["TwinConfig", "generate", "generate_cohort", "cohort_configs", "check_target", "MANIFEST"]

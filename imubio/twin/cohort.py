@@ -39,7 +39,8 @@ from scipy.spatial.transform import Rotation
 from imubio.errors import ImubioError
 from imubio.twin.body import geometry
 from imubio.twin.config import DE_LEVA, TwinConfig
-from imubio.twin.writer import write_into_place, write_manifest, write_study
+from imubio.twin.folder import write_into_place, write_manifest
+from imubio.twin.writer import write_study
 
 __all__ = ["cohort_configs", "generate_cohort", "COHORT_RANGES"]
 
