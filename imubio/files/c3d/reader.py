@@ -17,7 +17,6 @@ would return plausible-looking garbage.
 
 from __future__ import annotations
 
-import math
 import os
 import struct
 import warnings
@@ -27,8 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import C3DError, C3DWarning
-from imubio.files.c3d.codecs import PROCESSOR_NAMES, Codec, dec_to_float64
-from imubio.files.c3d.parameters import Params, decode_text, parse_parameters
+from imubio.files.c3d.codecs import Codec, dec_to_float64
+from imubio.files.c3d.header import c3d_failure, data_offset, frame_claims, read_header, read_parameter_section
+from imubio.files.c3d.layout import FrameLayout, frame_count, frame_layout
+from imubio.files.c3d.parameters import Params, decode_text
 from imubio.files.c3d.trial import Trial
 
 __all__ = ["read_c3d"]
@@ -64,46 +65,6 @@ class Meta:
     frames_claimed: int
     notes: list[str]
     file_size: int
-
-
-@dataclass
-class _Header:
-    """The fields of the 512-byte header the reader uses."""
-
-    raw: bytes
-    param_block: int
-    processor: int
-    section_blocks: int  # byte 3 of the parameter section
-    point_count: int
-    analog_count: int  # analog words per frame
-    first: int
-    last: int
-    scale: float
-    data_block: int
-    apf: int  # analog samples per frame
-    rate: float
-
-
-@dataclass
-class _Layout:
-    """What one frame of the data section holds."""
-
-    n_points: int
-    is_float: bool
-    scale: float
-    point_rate: float
-    n_analog: int
-    apf: int
-    analog_words: int
-    analog_rate: float
-
-    @property
-    def word(self) -> int:
-        return 4 if self.is_float else 2
-
-    @property
-    def words_per_frame(self) -> int:
-        return 4 * self.n_points + self.analog_words
 
 
 def read_c3d(path: str | os.PathLike) -> Trial:
@@ -172,30 +133,26 @@ def read_with_meta(path: Path) -> tuple[Trial, Meta]:
     except C3DError as err:
         msg = str(err)
         if not msg.startswith(str(path)):
-            raise _fail(path, msg) from None
+            raise c3d_failure(path, msg) from None
         raise
     except _DAMAGE as err:
-        raise _fail(path, f"cannot be read as C3D ({type(err).__name__}: {err})") from err
-
-
-def _fail(path: Path, what: str) -> C3DError:
-    return C3DError(f"{path}: {what}")
+        raise c3d_failure(path, f"cannot be read as C3D ({type(err).__name__}: {err})") from err
 
 
 def _read_unguarded(path: Path) -> tuple[Trial, Meta]:
     if not path.is_file():
-        raise _fail(path, "no such file")
+        raise c3d_failure(path, "no such file")
     size = path.stat().st_size
     notes: list[str] = []
     with open(path, "rb") as fh:
-        head = _read_header(fh, path, size)
+        head = read_header(fh, path, size)
         codec = Codec(head.processor)
-        params = _read_parameter_section(fh, head, codec, size, notes)
-        data_start = _data_start(params, head, notes, path)
+        params = read_parameter_section(fh, head, codec, size, notes)
+        data_start = data_offset(params, head, notes, path)
         avail_bytes = max(0, size - data_start)
-        first_frame, claims = _frame_claims(params, head, notes)
-        layout = _layout(params, head, claims, avail_bytes, notes, path)
-        n_frames, claimed = _frame_count(layout, claims, avail_bytes, notes, path)
+        first_frame, claims = frame_claims(params, head, notes)
+        layout = frame_layout(params, head, claims, avail_bytes, notes, path)
+        n_frames, claimed = frame_count(layout, claims, avail_bytes, notes, path)
         frames = _read_frames(fh, data_start, n_frames, layout, codec, path)
 
     xyz, point_labels, units = _points(frames, layout, params, notes, path)
@@ -215,256 +172,7 @@ def _read_unguarded(path: Path) -> tuple[Trial, Meta]:
     return trial, meta
 
 
-# ------------------------------------------------------------ header, parameters
-
-
-def _read_header(fh, path: Path, size: int) -> _Header:
-    raw = fh.read(512)
-    if len(raw) < 512:
-        raise _fail(path, f"file is {size} bytes, shorter than the 512-byte C3D header")
-    param_block, magic = raw[0], raw[1]
-    if magic != 0x50:
-        raise _fail(path, f"second byte is {magic}, not 80 (0x50): not a C3D file")
-    if param_block < 1:
-        raise _fail(path, "header points to parameter block 0 (must be ≥ 1)")
-    fh.seek((param_block - 1) * 512)
-    phead = fh.read(4)
-    if len(phead) < 4:
-        raise _fail(path, f"parameter section (block {param_block}) lies beyond the end of the file")
-    processor = phead[3]
-    if processor not in PROCESSOR_NAMES:
-        raise _fail(path, f"processor type byte is {processor}, expected 84 (Intel), 85 (DEC) "
-                          "or 86 (SGI/MIPS)")
-    codec = Codec(processor)
-    e = codec.endian
-    point_count, analog_count, first, last, _gap = struct.unpack_from(e + "5H", raw, 2)
-    data_block, apf = struct.unpack_from(e + "2H", raw, 16)
-    return _Header(raw=raw, param_block=param_block, processor=processor, section_blocks=phead[2],
-                   point_count=point_count, analog_count=analog_count, first=first, last=last,
-                   scale=float(codec.floats(raw[12:16])[0]), data_block=data_block, apf=apf,
-                   rate=float(codec.floats(raw[20:24])[0]))
-
-
-def _read_parameter_section(fh, head: _Header, codec: Codec, size: int, notes: list[str]) -> Params:
-    """The parameter section, read up to the data section when it runs past its block count.
-
-    Files from several systems declare fewer blocks (byte 3 of the section)
-    than their parameters fill; the parameters then run on up to the data
-    section's first block, which ezc3d and ``c3d`` read as parameters too.
-    """
-    to_data = head.data_block - head.param_block if head.data_block > head.param_block else 0
-    declared = head.section_blocks
-    n_blocks = max(declared, to_data)
-    if n_blocks == 0:
-        raise C3DError("parameter section has 0 blocks and the header gives no data block "
-                       "to bound it")
-    start = (head.param_block - 1) * 512
-    fh.seek(start)
-    section = fh.read(min(n_blocks * 512, max(0, size - start)))
-    return parse_parameters(section, codec, notes,
-                            declared_bytes=declared * 512 if declared else None)
-
-
-def _data_start(params: Params, head: _Header, notes: list[str], path: Path) -> int:
-    """Byte offset of the data section (header block, else POINT:DATA_START)."""
-    data_block = head.data_block
-    ds = params.ints("POINT:DATA_START", unsigned=True)
-    if data_block == 0 and ds is not None and ds.size:
-        data_block = int(ds[0])
-    elif ds is not None and ds.size and int(ds[0]) != data_block:
-        notes.append(f"header data block {data_block} differs from POINT:DATA_START {int(ds[0])}; "
-                     "the header is used")
-    if data_block <= head.param_block:
-        raise _fail(path, f"data section (block {data_block}) starts before the end of the "
-                          f"parameter section (block {head.param_block})")
-    return (data_block - 1) * 512
-
-
-def _frame_claims(params: Params, head: _Header, notes: list[str]) -> tuple[int, list[int]]:
-    """First frame number and every frame count the header and parameters claim."""
-
-    def words32(w):
-        if w is None or w.size == 0:
-            return None
-        return int(w[0]) + (int(w[1]) * 65536 if w.size > 1 else 0)
-
-    t_start = words32(params.ints("TRIAL:ACTUAL_START_FIELD", unsigned=True))
-    t_end = words32(params.ints("TRIAL:ACTUAL_END_FIELD", unsigned=True))
-    first_frame = head.first
-    if first_frame in (0, 65535) and t_start:
-        first_frame = t_start
-    if first_frame < 1:
-        notes.append("first frame is 0; taken as 1")
-        first_frame = 1
-    claims: list[int] = []
-    if head.last >= head.first:
-        claims.append(head.last - head.first + 1)
-    if t_start is not None and t_end is not None and t_end >= t_start:
-        claims.append(t_end - t_start + 1)
-    for key in ("POINT:FRAMES", "POINT:LONG_FRAMES"):
-        v = params.number(key, unsigned=True)
-        if v is not None and v >= 0:
-            claims.append(int(min(v, 2**62)))
-    return first_frame, claims
-
-
-# ------------------------------------------------------------------------ layout
-
-
-def _layout(params: Params, head: _Header, claims: list[int], avail_bytes: int,
-            notes: list[str], path: Path) -> _Layout:
-    """Points, storage, rates and analog samples per frame, from header and parameters."""
-    p_used = params.ints("POINT:USED", unsigned=True)
-    n_points = int(p_used[0]) if p_used is not None and p_used.size else head.point_count
-    if p_used is not None and p_used.size and n_points != head.point_count:
-        notes.append(f"header says {head.point_count} points, POINT:USED {n_points}; POINT:USED is used")
-
-    scale = params.number("POINT:SCALE")
-    if scale is None or scale == 0:
-        scale = head.scale
-    if not math.isfinite(scale):
-        raise _fail(path, f"POINT:SCALE is {scale}; expected a finite number (negative = float storage)")
-    is_float = scale < 0
-    if not is_float and scale == 0 and n_points > 0:
-        raise _fail(path, "POINT:SCALE and the header scale are both 0: integer coordinates "
-                          "cannot be scaled")
-
-    point_rate = params.number("POINT:RATE")
-    if point_rate is None or point_rate <= 0:
-        point_rate = head.rate
-    if not (math.isfinite(point_rate) and point_rate > 0):
-        raise _fail(path, f"point rate is {point_rate} Hz (POINT:RATE and header); expected a "
-                          "positive rate")
-    layout = _Layout(n_points=n_points, is_float=is_float, scale=scale, point_rate=point_rate,
-                     n_analog=0, apf=0, analog_words=0, analog_rate=0.0)
-    _analog_layout(layout, params, head, claims, avail_bytes, notes, path)
-    return layout
-
-
-def _fits(frame_bytes: int, claims: list[int], avail_bytes: int) -> bool:
-    """Whether some claimed frame count fills the data section with frames of this
-    size, to within the padding of its last 512-byte block."""
-    return any(0 <= avail_bytes - c * frame_bytes < 512 for c in claims if c > 0)
-
-
-def _analog_layout(layout: _Layout, params: Params, head: _Header, claims: list[int],
-                   avail_bytes: int, notes: list[str], path: Path) -> None:
-    """Fill in the analog channels, samples per frame and analog rate of ``layout``.
-
-    Two sources give the samples per frame: ANALOG:RATE / POINT:RATE, and the
-    header's analog words per frame / ANALOG:USED. When they disagree, the one
-    whose frame size the data section's length supports is taken.
-    """
-    point_rate = layout.point_rate
-    a_used = params.ints("ANALOG:USED", unsigned=True)
-    if a_used is not None and a_used.size:
-        n_analog = int(a_used[0])
-    else:
-        n_analog = head.analog_count // head.apf if head.apf else 0
-    a_rate_param = params.number("ANALOG:RATE")
-    apf_rate = None
-    if a_rate_param is not None and a_rate_param > 0:
-        ratio = a_rate_param / point_rate
-        if abs(ratio - round(ratio)) < 1e-3 * max(1.0, ratio) and round(ratio) >= 1:
-            apf_rate = int(round(ratio))
-
-    if n_analog == 0:
-        apf = apf_rate or head.apf
-        if head.analog_count:
-            notes.append(f"header has {head.analog_count} analog words per frame but ANALOG:USED "
-                         "is 0; they are skipped")
-        layout.apf, layout.analog_words = apf, head.analog_count
-        layout.analog_rate = float(a_rate_param) if a_rate_param else float(apf * point_rate)
-        return
-
-    apf_head = head.analog_count // n_analog if head.analog_count % n_analog == 0 else None
-    if apf_head == 0:
-        apf_head = None
-    rate_text = f"ANALOG:RATE {a_rate_param:g} Hz / POINT:RATE {point_rate:g} Hz" \
-        if a_rate_param is not None else "ANALOG:RATE (absent)"
-    head_text = f"the header's {head.analog_count} analog words per frame / ANALOG:USED {n_analog}"
-    if apf_rate is None and apf_head is None:
-        raise _fail(
-            path,
-            f"{head.analog_count} analog words per frame do not divide into ANALOG:USED = {n_analog} "
-            f"channels and ANALOG:RATE ({a_rate_param}) is not an integer multiple of "
-            f"POINT:RATE ({point_rate:g} Hz); the analog layout cannot be recovered",
-        )
-    if apf_rate is None:
-        apf = apf_head
-        notes.append(
-            f"ANALOG:RATE ({a_rate_param} Hz) is not {apf} x POINT:RATE ({point_rate:g} Hz) "
-            f"as the header's {head.analog_count} analog words per frame imply; "
-            f"analog rate taken as {apf * point_rate:g} Hz"
-        )
-    elif apf_head is None or apf_head == apf_rate:
-        apf = apf_rate
-        if head.analog_count != n_analog * apf:
-            notes.append(
-                f"header says {head.analog_count} analog words per frame, which is not a multiple "
-                f"of ANALOG:USED = {n_analog}; using ANALOG:RATE/POINT:RATE = {apf} samples per frame"
-            )
-    else:
-        apf = _choose_by_size(layout, n_analog, apf_rate, apf_head, rate_text, head_text,
-                              claims, avail_bytes, notes, path)
-    layout.n_analog, layout.apf, layout.analog_words = n_analog, apf, n_analog * apf
-    layout.analog_rate = apf * point_rate
-
-
-def _choose_by_size(layout: _Layout, n_analog: int, apf_rate: int, apf_head: int, rate_text: str,
-                    head_text: str, claims: list[int], avail_bytes: int, notes: list[str],
-                    path: Path) -> int:
-    """Samples per frame when parameters say ``apf_rate`` and the header ``apf_head``."""
-    bytes_of = {apf: (4 * layout.n_points + n_analog * apf) * layout.word
-                for apf in (apf_rate, apf_head)}
-    fit = {apf: _fits(fb, claims, avail_bytes) for apf, fb in bytes_of.items()}
-    exact = [apf for apf in (apf_rate, apf_head) if fit[apf]]
-    frames = max(claims) if claims else 0
-    sizes = (f"{frames} frames x {bytes_of[apf_rate]} bytes = {frames * bytes_of[apf_rate]}, "
-             f"or x {bytes_of[apf_head]} bytes = {frames * bytes_of[apf_head]}")
-    if len(exact) == 1:
-        apf = exact[0]
-        source = rate_text if apf == apf_rate else head_text
-        other = apf_head if apf == apf_rate else apf_rate
-        notes.append(
-            f"analog samples per frame: {rate_text} gives {apf_rate}, {head_text} gives "
-            f"{apf_head}; the data section ({avail_bytes} bytes) holds the layout of {source}, "
-            f"so {apf} samples per frame are read, not {other}"
-        )
-        return apf
-    # a shorter layout "fitting" a truncated or padded file is no evidence: only exact fits count
-    why = "fit both" if len(exact) == 2 else "fit neither"
-    raise _fail(
-        path,
-        f"analog samples per frame are ambiguous: {rate_text} gives {apf_rate}, {head_text} gives "
-        f"{apf_head}, and the data section's {avail_bytes} bytes {why} ({sizes}); the file cannot "
-        "be read without guessing the frame stride — re-export it, or repair the header's analog "
-        "words per frame or ANALOG:RATE",
-    )
-
-
-def _frame_count(layout: _Layout, claims: list[int], avail_bytes: int, notes: list[str],
-                 path: Path) -> tuple[int, int]:
-    """(frames to read, frames claimed): the largest claim the data section holds."""
-    frame_bytes = layout.words_per_frame * layout.word
-    if frame_bytes == 0:
-        n_frames = max(claims) if claims else 0
-        avail = n_frames
-    else:
-        avail = avail_bytes // frame_bytes
-        fitting = [c for c in claims if c <= avail]
-        n_frames = max(fitting) if fitting else avail
-    claimed = max(claims) if claims else n_frames
-    if claimed > n_frames:
-        if n_frames == 0:
-            raise _fail(path, f"header claims {claimed} frames but the data section holds no "
-                              f"complete frame ({avail_bytes} bytes, {frame_bytes} per frame)")
-        notes.append(f"header/parameters claim {claimed} frames but the data section holds "
-                     f"{n_frames}; the {n_frames} stored frames are read")
-    return n_frames, claimed
-
-
-def _read_frames(fh, data_start: int, n_frames: int, layout: _Layout, codec: Codec,
+def _read_frames(fh, data_start: int, n_frames: int, layout: FrameLayout, codec: Codec,
                  path: Path) -> np.ndarray:
     """The data section as (N, words per frame): raw words (int16 or float32, DEC as float64)."""
     fh.seek(data_start)
@@ -476,7 +184,7 @@ def _read_frames(fh, data_start: int, n_frames: int, layout: _Layout, codec: Cod
         dtype = np.dtype(codec.endian + "i2")
     raw = np.fromfile(fh, dtype=dtype, count=count) if count else np.zeros(0, dtype)
     if raw.size < count:
-        raise _fail(path, f"data section ended after {raw.size} of {count} words")
+        raise c3d_failure(path, f"data section ended after {raw.size} of {count} words")
     frames = raw.reshape(n_frames, wpf)
     if layout.is_float and codec.is_dec:
         frames = dec_to_float64(frames)
@@ -497,7 +205,7 @@ def _point_unit(params: Params, n_points: int, notes: list[str], path: Path) -> 
     elif len(distinct) == 1:
         units = distinct[0]
     else:
-        raise _fail(path, f"POINT:UNITS gives {len(given)} units that differ "
+        raise c3d_failure(path, f"POINT:UNITS gives {len(given)} units that differ "
                           f"({', '.join(repr(u) for u in distinct[:6])}); one length unit for every "
                           "point is expected — convert the file to one unit")
     key = units.lower().strip()
@@ -510,11 +218,11 @@ def _point_unit(params: Params, n_points: int, notes: list[str], path: Path) -> 
         notes.append(f"POINT:UNITS is {units!r}, read as {long_names[0]} (a truncated "
                      f"{long_names[0]!r})")
         return long_names[0], UNIT_TO_M[long_names[0]]
-    raise _fail(path, f"POINT:UNITS is {units!r}; expected one of mm, cm, m, in — "
+    raise c3d_failure(path, f"POINT:UNITS is {units!r}; expected one of mm, cm, m, in — "
                       "convert the file to a length unit")
 
 
-def _points(frames: np.ndarray, layout: _Layout, params: Params, notes: list[str],
+def _points(frames: np.ndarray, layout: FrameLayout, params: Params, notes: list[str],
             path: Path) -> tuple[np.ndarray, list[str], str]:
     """Marker positions (N, M, 3) [m] with invalid samples NaN, labels, POINT:UNITS."""
     n_frames, n_points = frames.shape[0], layout.n_points
@@ -550,7 +258,7 @@ def _points(frames: np.ndarray, layout: _Layout, params: Params, notes: list[str
     return xyz, labels, units
 
 
-def _analogs(frames: np.ndarray, layout: _Layout, params: Params,
+def _analogs(frames: np.ndarray, layout: FrameLayout, params: Params,
              notes: list[str]) -> tuple[np.ndarray, list[str], list[str]]:
     """Analog samples (N * apf, C) in physical units, their labels and units."""
     n_frames, n_analog, apf = frames.shape[0], layout.n_analog, layout.apf
