@@ -23,7 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from imubio.run import cohort, results, runner  # noqa: E402
+from imubio.run import cohort, discovery, kernels, results, runner  # noqa: E402
 from imubio.study import load_study  # noqa: E402
 from imubio.twin import generate_cohort  # noqa: E402
 
@@ -80,8 +80,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="imubio-bench-") as tmp:
         tmp = Path(tmp)
         (p40, c40), (r40, rc40), study = run_and_chain(tmp, 40)
+        n_notebooks, jobs = len(discovery.study_notebooks(study)), kernels.default_jobs()
         print(f"40 trials: pipeline.run {p40:.1f} s (CPU {c40:.1f} s), imubio run {r40:.1f} s (CPU {rc40:.1f} s, "
-              f"kernels included; {len(runner.study_notebooks(study))} notebooks, {runner.default_jobs()} at once); "
+              f"kernels included; {n_notebooks} notebooks, {jobs} at once); "
               f"ratio run/pipeline = {r40 / p40:.1f}x (CPU {rc40 / c40:.1f}x)")
         (p200, c200), (r200, rc200), _ = run_and_chain(tmp, 200)
         per = {k: (b - a) / 160 for k, (a, b) in

@@ -104,7 +104,7 @@ def _execute(name: str):
     """
     import nbformat
 
-    from imubio.run.runner import execute
+    from imubio.run.kernels import execute
 
     nb = nbformat.read(NOTEBOOKS / name, as_version=4)
     for cell in nb.cells:

@@ -31,7 +31,7 @@ import yaml
 import imubio
 from imubio import suite, suite_init
 from imubio.__main__ import main as cli_main
-from imubio.run import runner
+from imubio.run import discovery, runner
 from imubio.study import load_study
 from imubio.twin import TwinConfig
 
@@ -252,7 +252,7 @@ def test_find_suite_from_an_init_folder_its_notebooks_and_elsewhere(tmp_path):
         assert found.default_study == folder.resolve() / "data" / "study.toml"
     elsewhere = suite.find(tmp_path)  # no marker up the tree: the clone this package is in
     assert (elsewhere.root, elsewhere.kind) == (ROOT, "checkout")
-    assert suite.current().kind == "checkout" and runner.NOTEBOOKS == ROOT / "notebooks"
+    assert suite.current().kind == "checkout" and discovery.NOTEBOOKS == ROOT / "notebooks"
 
 
 def test_reproduce_refuses_the_installed_copy_and_a_missing_twin(monkeypatch, tmp_path):
@@ -379,7 +379,7 @@ def test_wheel_installed_outside_the_checkout_runs_a_twin_study(tmp_path):
     run = imubio_cmd("run", "lab/lab_study.toml", "--out", "run", "--no-html", "--quiet", "--jobs", "2",
                      timeout=900)
     assert run.returncode == 0, run.stderr[-2000:]
-    study_notebooks = runner.study_notebooks(load_study(user / "lab" / "lab_study.toml"))
+    study_notebooks = discovery.study_notebooks(load_study(user / "lab" / "lab_study.toml"))
     assert sorted(p.name for p in (user / "run").glob("*.ipynb")) == [p.name for p in study_notebooks]
     nb = nbformat.read(user / "run" / "07_outlook_imu_only.ipynb", as_version=4)  # runs on the lab study
     assert not [o for c in nb.cells for o in c.get("outputs", []) if o.get("output_type") == "error"]

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from imubio.errors import ImubioError, StudyError
-from imubio.run import results, runner
+from imubio.run import discovery, kernels, results, runner
 from imubio.study import load_study
 from tests._small_study import small_study
 
@@ -40,7 +40,7 @@ def run_dir(study, tmp_path_factory):
 @pytest.mark.slow
 def test_run_writes_every_part_and_leaves_repo_untouched(run_dir):
     out, before = run_dir
-    names = [p.name for p in runner.study_notebooks(load_study())]
+    names = [p.name for p in discovery.study_notebooks(load_study())]
     assert names and {"01_sensor_characterisation.ipynb", "04_sit_to_stand_comparison.ipynb"} <= set(names)
     for name in names:
         nb = nbformat.read(out / name, as_version=4)
@@ -154,13 +154,13 @@ def test_run_refuses_an_earlier_run_whose_files_a_study_reads(study, tmp_path):
 def test_notebook_kind_marker_then_parameters_cell():
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("table_path = None")])
     nb.cells[0].metadata["tags"] = ["parameters"]
-    assert runner.notebook_kind(nb) == "cohort"
+    assert discovery.notebook_kind(nb) == "cohort"
     nb.metadata["imubio"] = {"runs_on": "fixed"}
-    assert runner.notebook_kind(nb) == "fixed"
+    assert discovery.notebook_kind(nb) == "fixed"
     nb.metadata["imubio"] = {"runs_on": "subjects"}
     with pytest.raises(ImubioError, match="runs_on"):
-        runner.notebook_kind(nb)
-    kinds = {p.name: runner.notebook_kind(nbformat.read(p, as_version=4)) for p in runner.notebook_paths()}
+        discovery.notebook_kind(nb)
+    kinds = {p.name: discovery.notebook_kind(nbformat.read(p, as_version=4)) for p in discovery.notebook_paths()}
     assert kinds["06_cohort.ipynb"] == "cohort" and kinds["07_outlook_imu_only.ipynb"] == "study"
 
 
@@ -170,7 +170,7 @@ def test_notebook_warnings_keep_category_and_message_only():
         "stream", name="stderr",
         text="/home/me/imubio/sensor.py:88: SaturationWarning: gyro z at its rail in 12 samples\n"
              "  warnings.warn(msg, SaturationWarning)\n")]
-    assert runner.notebook_warnings(nb) == ["SaturationWarning: gyro z at its rail in 12 samples"]
+    assert kernels.notebook_warnings(nb) == ["SaturationWarning: gyro z at its rail in 12 samples"]
 
 
 def test_run_on_a_study_aligned_from_motion_writes_its_results(tmp_path):
@@ -208,7 +208,7 @@ def test_study_notebooks_are_what_the_study_supports():
     import dataclasses
 
     data = Path(__file__).resolve().parents[1] / "data"
-    stems = lambda study: [p.stem[:2] for p in runner.study_notebooks(study)]  # noqa: E731
+    stems = lambda study: [p.stem[:2] for p in discovery.study_notebooks(study)]  # noqa: E731
     assert stems(load_study()) == ["01", "02", "03", "04", "07"]
     motion = load_study(data / "real" / "broad" / "study_24.toml")
     assert stems(motion) == ["08"]
@@ -216,7 +216,7 @@ def test_study_notebooks_are_what_the_study_supports():
     empty = dataclasses.replace(motion, sit_to_stand=())
     fits_none = r"no notebook fits .*08_motion_report needs \[sit_to_stand\] with motion"
     with pytest.raises(runner.RunError, match=fits_none):
-        runner.study_notebooks(empty)
+        discovery.study_notebooks(empty)
 
 
 @pytest.mark.slow
@@ -232,12 +232,12 @@ def test_executed_notebook_is_byte_identical_across_runs(tmp_path):
         "print('second line', study_path)")])
     texts = []
     for _ in range(2):
-        done = runner.execute(nb, "t.ipynb", tmp_path, parameters={"study_path": "s.toml"})
+        done = kernels.execute(nb, "t.ipynb", tmp_path, parameters={"study_path": "s.toml"})
         outputs = done.cells[-1].outputs
         assert [o.output_type for o in outputs] == ["stream"], outputs
         assert outputs[0].text == "first line\nsecond line s.toml\n"
         injected = [c for c in done.cells if "injected-parameters" in c.metadata.get("tags", [])]
-        assert len(injected) == 1 and injected[0].id == runner.INJECTED_ID
+        assert len(injected) == 1 and injected[0].id == kernels.INJECTED_ID
         texts.append(nbformat.writes(done))
     assert texts[0] == texts[1]
 
@@ -254,14 +254,14 @@ def test_a_kernel_that_dies_is_a_run_error_not_a_hang(tmp_path):
 
     def run():
         try:
-            runner.execute(nb, "dies.ipynb", tmp_path, timeout_s=600)
+            kernels.execute(nb, "dies.ipynb", tmp_path, timeout_s=600)
         except Exception as err:  # noqa: BLE001 - what the run raised is the outcome
             outcome["error"] = err
 
     worker = threading.Thread(target=run, daemon=True)
     worker.start()
     worker.join(timeout=120)  # nbclient checks the kernel once a second; 120 s is only a guard
-    assert not worker.is_alive(), "runner.execute still waits on a dead kernel"
+    assert not worker.is_alive(), "kernels.execute still waits on a dead kernel"
     assert isinstance(outcome.get("error"), runner.RunError), outcome
     assert "dies.ipynb: its kernel died" in str(outcome["error"])
 
@@ -296,15 +296,15 @@ def test_a_reused_kernel_runs_a_notebook_as_a_fresh_one_does(tmp_path):
                                   "print(np.array([1 / 3]), matplotlib.rcParams['lines.linewidth'], plt.get_fignums())\n"  # noqa: E501
                                   "print(len(In), [k for k in globals() if k.startswith('_i') and k[2:].isdigit()])\n"
                                   "1 + 1")])
-    kernel = runner._PoolKernel(tmp_path, None, None)
+    kernel = kernels._PoolKernel(tmp_path, None, None)
     try:
-        reused = [runner.prepared(nb) for nb in (first, second)]
+        reused = [kernels.prepared(nb) for nb in (first, second)]
         for nb, name in zip(reused, ("first.ipynb", "second.ipynb"), strict=True):
             kernel.run(nb, name, tmp_path)
     finally:
         kernel.close()
-    fresh = runner.execute(second, "second.ipynb", tmp_path)
-    again = _text_outputs(runner._finished(reused[1]))
+    fresh = kernels.execute(second, "second.ipynb", tmp_path)
+    again = _text_outputs(kernels._finished(reused[1]))
     assert again == _text_outputs(fresh)
     assert "Mean of empty slice" in again[0][1][0][1]  # the warning is shown in both
     assert again[1][1][0][1] == f"False None {tmp_path.name}\n[0.33333333] 1.5 []\n3 ['_i1', '_i2']\n"
@@ -316,19 +316,19 @@ def test_a_pool_kernel_that_dies_names_the_notebook(tmp_path):
     run with the notebook it was to run named, not a hang."""
     ok = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("print('fine')")])
     dies = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("import os\nos._exit(3)")])
-    kernel = runner._PoolKernel(tmp_path, None, None, timeout_s=600)
+    kernel = kernels._PoolKernel(tmp_path, None, None, timeout_s=600)
     try:
-        kernel.run(runner.prepared(ok), "ok.ipynb", tmp_path)
+        kernel.run(kernels.prepared(ok), "ok.ipynb", tmp_path)
         with pytest.raises(runner.RunError, match="dies.ipynb: its kernel died"):
-            kernel.run(runner.prepared(dies), "dies.ipynb", tmp_path)
+            kernel.run(kernels.prepared(dies), "dies.ipynb", tmp_path)
     finally:
         kernel.close()
-    kernel = runner._PoolKernel(tmp_path, None, None, timeout_s=600)
+    kernel = kernels._PoolKernel(tmp_path, None, None, timeout_s=600)
     try:
-        kernel.run(runner.prepared(ok), "ok.ipynb", tmp_path)
+        kernel.run(kernels.prepared(ok), "ok.ipynb", tmp_path)
         kernel.km.provisioner.process.kill()
         with pytest.raises(runner.RunError, match="next.ipynb: its kernel died"):
-            kernel.run(runner.prepared(ok), "next.ipynb", tmp_path)
+            kernel.run(kernels.prepared(ok), "next.ipynb", tmp_path)
     finally:
         kernel.close()
 
@@ -337,17 +337,17 @@ def test_a_pool_kernel_that_dies_names_the_notebook(tmp_path):
 def test_suite_notebooks_in_a_reused_kernel_print_what_a_fresh_one_does(tmp_path):
     """Notebook 02 executed after 01 in one pool kernel, against 02 in a fresh kernel, on the
     twin's study: the same text outputs (every number printed, every table)."""
-    paths = {p.name[:2]: p for p in runner.notebook_paths()}
+    paths = {p.name[:2]: p for p in discovery.notebook_paths()}
     env = {"IMUBIO_FIGURES": str(tmp_path)}
-    kernel = runner._PoolKernel(paths["02"].parent, env, None)
+    kernel = kernels._PoolKernel(paths["02"].parent, env, None)
     try:
-        reused = [runner.prepared(nbformat.read(paths[k], as_version=4)) for k in ("01", "02")]
+        reused = [kernels.prepared(nbformat.read(paths[k], as_version=4)) for k in ("01", "02")]
         for nb, k in zip(reused, ("01", "02"), strict=True):
             kernel.run(nb, paths[k].name, paths[k].parent)
     finally:
         kernel.close()
-    fresh = runner.execute(nbformat.read(paths["02"], as_version=4), paths["02"].name, paths["02"].parent, env=env)
-    assert _text_outputs(runner._finished(reused[1])) == _text_outputs(fresh)
+    fresh = kernels.execute(nbformat.read(paths["02"], as_version=4), paths["02"].name, paths["02"].parent, env=env)
+    assert _text_outputs(kernels._finished(reused[1])) == _text_outputs(fresh)
 
 
 def test_nbformat_does_not_load_the_iri_grammar_until_an_iri_is_checked():
@@ -375,10 +375,10 @@ def test_a_failed_cell_is_named_as_a_reader_knows_it():
     fail = [nbformat.v4.new_output("error", ename="ValueError", evalue="bad", traceback=[])]
     cells = [nbformat.v4.new_markdown_cell("## Orientation from the calibrated IMU\n\ntext"),
              nbformat.v4.new_code_cell("import pandas as pd\nx = 1", outputs=fail)]
-    msg = runner._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
+    msg = kernels._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
     assert "failed in code cell 1 of 1 (under 'Orientation from the calibrated IMU')" in msg
     cells[1].source = "import pandas as pd\n# The COM's rise by strapdown\nx = 1"
-    msg = runner._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
+    msg = kernels._cell_failure(nbformat.v4.new_notebook(cells=cells), "07.ipynb", err)
     assert "('The COM's rise by strapdown')" in msg
 
 
@@ -387,11 +387,11 @@ def test_goal_miss_says_what_to_do():
     nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("validation.require(goals)", outputs=[
         nbformat.v4.new_output("error", ename="AssertionError", evalue="goals missed: delay_error_ms", traceback=[])])])
     err = type("CellError", (Exception,), {"ename": "AssertionError", "evalue": "goals missed: delay_error_ms"})()
-    msg = runner._cell_failure(nb, "04_x.ipynb", err)
+    msg = kernels._cell_failure(nb, "04_x.ipynb", err)
     assert msg.startswith("notebook 04_x.ipynb failed in code cell 1 of 1 (`validation.require(goals)`)")
     assert "goals missed: delay_error_ms" in msg and "--record-goals" in msg and "ground_truth" in msg
     other = type("CellError", (Exception,), {"ename": "KeyError", "evalue": "'x'"})()
-    assert "--record-goals" not in runner._cell_failure(nb, "04_x.ipynb", other)
+    assert "--record-goals" not in kernels._cell_failure(nb, "04_x.ipynb", other)
 
 
 def test_record_goals_flag_runs_without_asserting(monkeypatch, tmp_path):
