@@ -34,7 +34,7 @@ from imubio.errors import (
     StudyError,
 )
 from imubio.files import calibration_files
-from imubio.files.imu_files import read_section_list, sections_from_labels
+from imubio.files.section_files import read_section_list, sections_from_labels
 from imubio.study import load_study
 from imubio.study.recordings import load_imu, sensor_specs
 

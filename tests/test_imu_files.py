@@ -1,4 +1,4 @@
-"""Tests of imubio.files.imu_files: IMU logs and pose tables in other labs' layouts, HDF5 files.
+"""Tests of imubio.files.imu_files, pose_files and tables: IMU logs and pose tables in other labs' layouts, HDF5 files.
 
 References are independent of the reader: pandas' own multi-row header parsing
 for the real gaitmap table, h5py for the BROAD files, scipy's Rotation for
@@ -18,7 +18,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from imubio.errors import CSVError, ImubioError, LabelError, TableError
-from imubio.files.imu_files import TableLayout, read_imu_csv, read_imu_hdf5, read_pose_table
+from imubio.files.imu_files import read_imu_csv, read_imu_hdf5
+from imubio.files.pose_files import read_pose_table
+from imubio.files.tables import TableLayout
 
 
 @pytest.fixture

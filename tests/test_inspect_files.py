@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from imubio.__main__ import main as cli_main
-from imubio.files.imu_files import TableLayout, read_imu_csv
+from imubio.files.imu_files import read_imu_csv
+from imubio.files.tables import TableLayout
 from imubio.study.inspect_files import InspectError, inspect_any
 
 DATA = Path(__file__).resolve().parents[1] / "data"

@@ -9,8 +9,8 @@ import pytest
 from imubio.chains import pipeline
 from imubio.errors import CSVError, DataQualityWarning, TRCError
 from imubio.files.c3d import Trial, read_c3d
-from imubio.files.imu_files import TableLayout
 from imubio.files.marker_files import TRC_KEYS, read_marker_csv, read_trc, write_trc
+from imubio.files.tables import TableLayout
 from imubio.study import load_study
 from imubio.study.recordings import load_markers
 

@@ -285,7 +285,7 @@ def test_load_broad_suite_and_original_files_agree(tmp_path):
     a, b = load_broad(tmp_path / "t01_imu.h5"), load_broad(tmp_path / "t01.hdf5")
     assert a.name == b.name == "t01"
     assert np.array_equal(a.gyr_S, arrays["imu_gyr"]) and np.array_equal(a.movement, arrays["movement"])
-    # both through imu_files' pose readers, which normalise: equal to the last bits
+    # both through pose_files' readers, which normalise: equal to the last bits
     assert np.allclose(a.q_ref, q) and np.allclose(b.q_ref, q, rtol=0, atol=1e-15)
     assert a.rate == pytest.approx(2000 / 7)
 

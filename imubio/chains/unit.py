@@ -98,7 +98,7 @@ def session_sections(study: Study, samples: int) -> dict[str, slice] | None:
     From ``characterisation.sections`` (imucal's section list, JSON or CSV) or the
     ``characterisation.part_column`` of the session's CSV (imucal's annotated layout).
     """
-    from imubio.files.imu_files import read_label_column, read_section_list, sections_from_labels
+    from imubio.files.section_files import read_label_column, read_section_list, sections_from_labels
 
     if study.sections is not None:
         sections = read_section_list(study.sections)

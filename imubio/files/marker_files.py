@@ -14,7 +14,7 @@ comes from the time column, ``first_frame = round(t0 * rate) + 1``, as in C3D.
   ``mm``, ``cm`` or ``m``.
 - **Marker CSV**: one column per coordinate, its name the marker and the axis
   (``l_toe_x``, ``L_TOE.x``, or two header rows ``L_TOE`` over ``x`` as gaitmap writes
-  them, which :class:`~imubio.files.imu_files.TableLayout` joins to ``L_TOE/x``); time from a
+  them, which :class:`~imubio.files.tables.TableLayout` joins to ``L_TOE/x``); time from a
   time column or from an index column and a rate, as the layout says.
 
 Errors are :class:`~imubio.errors.TRCError` and :class:`~imubio.errors.CSVError`; each
@@ -32,7 +32,7 @@ import numpy as np
 
 from imubio.errors import CSVError, DataQualityWarning, TRCError
 from imubio.files.c3d import Trial
-from imubio.files.imu_files import TableLayout, _Table
+from imubio.files.tables import TableLayout, TextTable
 
 #: No optical system samples slower than this [Hz]; a marker table's time that implies a slower
 #: one is in milliseconds (120 Hz in ms steps by 8.33, which as seconds is 0.12 Hz).
@@ -366,7 +366,7 @@ def read_marker_csv(path: str | os.PathLike, layout: TableLayout, unit: str = "m
         raise CSVError(f"{path}: position unit {unit!r} is not one the suite knows; expected one of "
                        f"{', '.join(MARKER_UNITS)}")
     to_m = MARKER_UNITS[str(unit).strip().lower()]
-    table = _Table(path, layout)
+    table = TextTable(path, layout)
     skip = {layout.time_column, layout.index_column}
     columns: dict[str, dict[str, int]] = {}
     for k, name in enumerate(table.names):

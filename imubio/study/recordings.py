@@ -1,7 +1,7 @@
 """A study's recordings, read as the chain needs them: IMU channels and marker trials.
 
-The readers (``imubio.files.imu_files``, ``imubio.files.c3d``) know the file formats; this module knows
-the study's specs: which channels are the IMU, in which units, which file holds which
+The readers (``imubio.files``: ``imu_files``, ``pose_files``, ``vendor_files``, ``c3d``) know the file
+formats; this module knows the study's specs: which channels are the IMU, in which units, which file holds which
 recording. It takes the specs (``ImuSpec``, ``Recording``), never the whole study. No math here.
 
 Within :func:`each_file_read_once` (a chain's run opens it) every file is parsed once, however
@@ -24,15 +24,9 @@ import numpy as np
 from imubio import sensor
 from imubio.errors import CSVError, StudyError
 from imubio.files.c3d import Trial, read_c3d
-from imubio.files.imu_files import (
-    TableLayout,
-    read_imu_csv,
-    read_imu_hdf5,
-    read_pose_hdf5,
-    read_pose_table,
-    require_finite,
-    uniform_rate,
-)
+from imubio.files.imu_files import read_imu_csv, read_imu_hdf5
+from imubio.files.pose_files import read_pose_hdf5, read_pose_table
+from imubio.files.tables import TableLayout, require_finite, uniform_rate
 from imubio.files.vendor_files import read_vendor
 from imubio.study import ImuSpec, Recording
 from imubio.units import ACCEL_UNITS, GYRO_UNITS, RAW_UNITS

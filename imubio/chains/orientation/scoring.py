@@ -4,8 +4,8 @@ BROAD (D. Laidig, M. Caruso, A. Cereatti, T. Seel, "BROAD — A benchmark for ro
 inertial orientation estimation", Data 6(7):72, 2021) scores an estimate ``q_est`` of the
 orientation of S in the earth frame E against the optical ``q_ref`` by the error rotation
 ``q_est ⊗ q_ref⁻¹``, split into heading (about the vertical) and inclination. A BROAD
-trial is read through the suite's one HDF5 and pose-table reader (:mod:`imubio.files.imu_files`),
-the one the study path uses too.
+trial is read through the suite's one HDF5 and pose-table readers (:mod:`imubio.files.imu_files`,
+:mod:`imubio.files.pose_files`), the ones the study path uses too.
 """
 
 from __future__ import annotations
@@ -173,8 +173,8 @@ def load_broad(path: str | Path) -> BroadTrial:
     beside it (``data/real/broad``), or one of the benchmark's own ``.hdf5`` files.
 
     Read through :func:`imubio.files.imu_files.read_imu_hdf5` and, for the optical poses,
-    :func:`~imubio.files.imu_files.read_pose_hdf5` (``opt_quat``, ``opt_pos`` in the same file) or
-    :func:`~imubio.files.imu_files.read_pose_table` (``time_s, qw, qx, qy, qz, x_m, y_m, z_m``):
+    :func:`~imubio.files.pose_files.read_pose_hdf5` (``opt_quat``, ``opt_pos`` in the same file) or
+    :func:`~imubio.files.pose_files.read_pose_table` (``time_s, qw, qx, qy, qz, x_m, y_m, z_m``):
     the readers the study path uses, so both see the same checks.
 
     Raises
@@ -182,7 +182,9 @@ def load_broad(path: str | Path) -> BroadTrial:
     StudyError
         A missing file, dataset or column (named), or arrays of different lengths.
     """
-    from imubio.files.imu_files import TableLayout, read_imu_hdf5, read_pose_hdf5, read_pose_table
+    from imubio.files.imu_files import read_imu_hdf5
+    from imubio.files.pose_files import read_pose_hdf5, read_pose_table
+    from imubio.files.tables import TableLayout
 
     path = Path(path)
     if not path.is_file():
