@@ -14,6 +14,7 @@ import shutil
 import warnings
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
@@ -219,7 +220,7 @@ def test_static_set_in_one_file_per_pose_runs_end_to_end(twin, tmp_path):
     np.testing.assert_allclose(many.accel.sensitivity, one.accel.sensitivity, rtol=1e-3)
     char = pipeline.characterisation_recording(split)
     fig = figures.characterisation_recording(char, many, split.imu.units)
-    figures.plt.close(fig) if hasattr(figures, "plt") else None
+    plt.close(fig)
     result, caught = _run(root)
     assert validation.rotation_error_deg(result.segment_cal.R_B_S, split.truth()) < 1.0
 

@@ -7,6 +7,7 @@ import pytest
 
 from imubio.chains.pipeline import TrialComparison
 from imubio.report import figures
+from imubio.report.figures.traces import trace
 
 
 def _comparison(saturated_from=None):
@@ -95,7 +96,7 @@ def test_decimated_trace_looks_like_the_full_one(noise):
     # column, differently from a few, so single edge pixels move; at most 0.5 % of the pixels by
     # more than 25 levels (seen 0.36 %). Stride decimation, below, fails the same check.
     t, y = _long_trace(noise)
-    full, decimated = _drawn(t, y, _full), _drawn(t, y, figures._trace)
+    full, decimated = _drawn(t, y, _full), _drawn(t, y, trace)
     assert full.shape == decimated.shape
     allowed = 10 if noise == 0 else 0.005 * full.shape[0] * full.shape[1]
 
