@@ -1,4 +1,4 @@
-"""``imubio export`` of a whole session (imubio/exports/opensense_session.py) on the twin's knee session:
+"""``imubio export`` of a whole session (imubio/exports/opensense_session/) on the twin's knee session:
 the folder's files and headers, every column on one clock, the headings (a subject facing 40° off
 the lab's x), the joints' .mot read by OpenSim, and the bad input. OpenSense's placer and IK run
 from the setup files alone: the slow tests at the end."""
