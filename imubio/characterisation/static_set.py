@@ -290,8 +290,8 @@ def characterise_sections(
     fs : float
         Sampling rate [Hz].
     sections : dict of str to slice
-        Sample range of each section (``imu_files.read_section_list`` or
-        ``imu_files.sections_from_labels``).
+        Sample range of each section (``section_files.read_section_list`` or
+        ``section_files.sections_from_labels``).
     turn_angle_deg, g, accel_method, accel_spec, gyro_spec, refine_turn_axis
         As :func:`characterise`.
 

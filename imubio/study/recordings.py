@@ -25,6 +25,7 @@ from imubio import sensor
 from imubio.errors import CSVError, StudyError
 from imubio.files.c3d import Trial, read_c3d
 from imubio.files.imu_files import read_imu_csv, read_imu_hdf5
+from imubio.files.marker_files import read_marker_csv, read_trc
 from imubio.files.pose_files import read_pose_hdf5, read_pose_table
 from imubio.files.tables import TableLayout, require_finite, uniform_rate
 from imubio.files.vendor_files import read_vendor
@@ -284,7 +285,6 @@ def load_markers(recording: Recording) -> Trial:
     Every path gives the same :class:`~imubio.files.c3d.Trial`: points in metres in the lab
     frame, NaN where a marker is not seen (:mod:`imubio.files.marker_files` for the text formats).
     """
-    from imubio.files.marker_files import read_marker_csv, read_trc
 
     if recording.trc is not None:
         trial = parsed(read_trc, recording.trc)
