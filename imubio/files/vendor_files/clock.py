@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import CSVError, DegenerateGeometryWarning
-from imubio.signals import true_runs
 
 __all__ = ["MAX_FILLED_PACKETS", "RATE_AGREEMENT", "rate_and_index", "check_wraps", "place_on_counter"]
 
@@ -62,6 +61,9 @@ def place_on_counter(path: Path, values: np.ndarray, index, time, fs):
     if dropped:
         missing = np.ones(n, bool)
         missing[idx] = False
+        # here, not at the top: imubio.signals brings scipy, which `import imubio.study` leaves out
+        from imubio.signals import true_runs
+
         starts, stops = true_runs(missing)
         short = (stops - starts) <= MAX_FILLED_PACKETS
         k = np.arange(n)
