@@ -19,8 +19,8 @@ from imubio.chains import checks
 from imubio.characterisation import noise
 from imubio.errors import CalibrationFileError, DegenerateInputError, StudyError
 from imubio.files import calibration_files
-from imubio.files.imu_files import read_label_column, read_section_list, sections_from_labels
 from imubio.files.run_folders import file_sha256
+from imubio.files.section_files import read_label_column, read_section_list, sections_from_labels
 from imubio.study import Study
 from imubio.study.recordings import ImuSignals, join, load_imu, sensor_specs
 from imubio.units import LOCAL_GRAVITY

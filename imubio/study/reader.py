@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import StudyError
-from imubio.files.imu_files import TableLayout
+from imubio.files.tables import TableLayout
 from imubio.study.study_schema import KEYS, SCHEMA
 
 __all__ = ["StudyReader", "is_number"]
@@ -129,7 +129,7 @@ class StudyReader:
         return path
 
     def layout(self, parent: dict, key: str, time_column: str | None) -> TableLayout:
-        """The :class:`~imubio.files.imu_files.TableLayout` a sub-table (``imu.layout``, ``optical.layout``)
+        """The :class:`~imubio.files.tables.TableLayout` a sub-table (``imu.layout``, ``optical.layout``)
         describes, its keys checked."""
         table = self.get(parent, key, dict, {})
         self.refuse_unknown(table, key)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from imubio.errors import StudyError
-from imubio.files.imu_files import TableLayout
+from imubio.files.tables import TableLayout
 from imubio.study.truth import TwinTruth
 from imubio.units import RAW_UNITS
 
