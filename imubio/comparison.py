@@ -1,7 +1,7 @@
 """The IMU against the markers for one trial, on common samples, and the metrics (04).
 
-``compare_trial`` puts a trial's marker kinematics (``pipeline.MarkerKinematics``) on the
-IMU's samples (``pipeline.ImuKinematics``), each sensor with its own delay, and carries
+``compare_trial`` puts a trial's marker kinematics (a :class:`imubio.contract.SegmentTrial`) on the
+IMU's samples (an :class:`imubio.contract.ImuTrial` rotated into B), each sensor with its own delay, and carries
 the IMU's specific force to the COM by eq. 6; ``TrialComparison.metrics`` and
 :func:`pooled_metrics` are the RMSE and Pearson r the goals are stated for. ω in °/s,
 specific force in m/s².
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from imubio import metrics, signals
-from imubio.contract import peak_norm
+from imubio import kinematics, metrics, signals
+from imubio.contract import Comparison, peak_norm
 from imubio.errors import DegenerateInputError
 
 #: Samples at each end of a trial left out of the metrics (filter edge effects) [s].
@@ -31,8 +31,9 @@ MIN_MOVEMENT_COVERAGE = 0.5
 
 
 @dataclass(frozen=True)
-class TrialComparison:
-    """IMU against markers for one trial, time-aligned on the IMU's samples (04).
+class TrialComparison(Comparison):
+    """IMU against markers for one trial, time-aligned on the IMU's samples (04): the static
+    chain's :class:`imubio.contract.Comparison`, one stage (:data:`STAGE`).
 
     Attributes
     ----------
@@ -103,6 +104,16 @@ class TrialComparison:
                              "n": int(np.isfinite(a[:, k] - b[:, k]).sum())})
         return pd.DataFrame(rows)
 
+    def metric_rows(self) -> pd.DataFrame:
+        """:meth:`metrics` (the one stage's rows, columns of :data:`imubio.contract.METRIC_COLUMNS`)."""
+        return self.metrics()
+
+    def compared_series(self) -> tuple[dict[str, tuple[np.ndarray, str]], np.ndarray]:
+        """ω_B and the COM's specific force from the IMU and the markers on the IMU's samples,
+        with their units, and :attr:`used`."""
+        return ({"omega_B_imu": (self.omega_imu_B, "rad/s"), "omega_B_markers": (self.omega_markers_B, "rad/s"),
+                 "f_com_B_imu": (self.f_imu_B, "m/s^2"), "f_com_B_markers": (self.f_markers_B, "m/s^2")}, self.used)
+
     def figures(self) -> dict:
         """The trial's figures in ``results.json``: the four pooled metrics, saturated and
         excluded samples, per-axis RMSE, peak |ω_B| by each system and the duration."""
@@ -121,12 +132,25 @@ class TrialComparison:
         return out
 
 
+def angular_acceleration_B(imu) -> np.ndarray:
+    """ω̇_B of an IMU trial rotated into B (``imu.omega_B``, filtered), shape (N, 3) [rad/s²]."""
+    return signals.derivative(imu.omega_B, imu.fs)
+
+
+def force_at(imu, lever_arm_B: np.ndarray) -> np.ndarray:
+    """Specific force at the point ``lever_arm_B`` from the sensor [m, in B] by eq. 6, from an
+    IMU trial rotated into B (``imu.f_sensor_B``, ``imu.omega_B``); shape (N, 3) [m/s²], in B."""
+    return kinematics.point_acceleration(imu.f_sensor_B, imu.omega_B, angular_acceleration_B(imu),
+                                         np.asarray(lever_arm_B, float))
+
+
 def compare_trial(mk, ik, delay_gyro_s: float,
                   delay_accel_s: float, lever_arm_B: np.ndarray) -> TrialComparison:
     """Put the marker kinematics on the IMU's samples, each sensor with its own delay.
 
-    The IMU's specific force is carried from the sensor to the COM along ``lever_arm_B``
-    (sensor → COM, in B [m]) by eq. 6.
+    ``mk`` is the trial's :class:`imubio.contract.SegmentTrial` (with its COM), ``ik`` its
+    :class:`imubio.contract.ImuTrial` rotated into B. The IMU's specific force is carried from
+    the sensor to the COM along ``lever_arm_B`` (sensor → COM, in B [m]) by eq. 6.
     """
     omega_m = signals.resample(mk.time, mk.omega_B, ik.time - delay_gyro_s)
     f_m = signals.resample(mk.time, mk.f_com_B, ik.time - delay_accel_s)
@@ -140,7 +164,7 @@ def compare_trial(mk, ik, delay_gyro_s: float,
             f"trial {ik.name!r}: only {int(used.sum())} of {len(used)} IMU samples can be compared "
             f"(after {EDGE_S} s edges, saturated stretches and marker gaps); a comparison needs at "
             "least 1 s. Check the trial, or leave it out of sit_to_stand.files")
-    return TrialComparison(ik.name, ik.time - delay_gyro_s, ik.omega_B, omega_m, ik.f_at(lever_arm_B),
+    return TrialComparison(ik.name, ik.time - delay_gyro_s, ik.omega_B, omega_m, force_at(ik, lever_arm_B),
                            f_m, used, ik.saturated, ik.excluded)
 
 

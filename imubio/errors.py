@@ -111,3 +111,12 @@ def warnings_kept_on_failure():
         failure.add_note(f"before this, the chain warned: {said}")
         raise failure from None
     raise kept.with_traceback(failure.__traceback__) from None
+
+
+def number_text(x: float, digits: int = 3) -> str:
+    """A number as text for a message, to ``digits`` significant digits (never ``np.float64(...)``).
+
+    >>> number_text(0.123456), number_text(12345.6, 2)
+    ('0.123', '1.2e+04')
+    """
+    return f"{float(x):.{digits}g}"

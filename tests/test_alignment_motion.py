@@ -149,7 +149,7 @@ def test_static_poses_beat_motion_alignment_on_the_twin():
             continue
         imu = recordings.load_imu(result.study.imu, rec)
         _, omega_S = result.sensor_cal.apply(imu.accel_raw, imu.gyro_raw)
-        mk = result.markers[rec.name]
+        mk = result.segments[rec.name]
         fit = align_from_motion(mk.time, mk.omega_B, imu.time, omega_S, max_lag_s=0.05)
         motion.append(validation.rotation_error_deg(fit.R_B_S, truth))
     assert len(motion) >= 3 and static < min(motion), (static, motion)

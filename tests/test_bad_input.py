@@ -132,7 +132,7 @@ def test_long_axis_never_up_in_the_trials_warns(twin):
     seg = pipeline.calibrate_segment(study, pipeline.characterise_sensor(study))
     flip = np.diag([1.0, -1.0, -1.0])  # y_B and z_B reversed: still a rotation
     trials = {r.name: pipeline.marker_kinematics(study, r, seg, 6.0) for r in study.sit_to_stand}
-    flipped = {n: dataclasses.replace(mk, R_G_B=mk.R_G_B @ flip) for n, mk in trials.items()}
+    flipped = {n: mk.R_G_B @ flip for n, mk in trials.items()}
     with pytest.warns(AnatomyWarning, match="never|no sit-to-stand trial does the thigh's long axis"):
         checks.anatomy_from_motion(study.segment, flipped, seg.up_G)
 
@@ -717,7 +717,8 @@ def test_trials_paired_with_each_others_imu_files_are_named_and_left_out(four_tr
     two = re.sub(r'\{ c3d = "sts_natural_[12].c3d", csv = "sts_natural_[12]_imu.csv" \}, ', "", text)
     assert two.count("sts_natural") == 2, two
     # the same marker cut-off (residual analysis would choose it over these two trials alone)
-    (root / "study.toml").write_text(two.replace("[filters]", f"[filters]\nmarker_cutoff_hz = {result.cutoff_hz!r}"))
+    cutoff = f"[filters]\nmarker_cutoff_hz = {result.marker_cutoff_hz!r}"
+    (root / "study.toml").write_text(two.replace("[filters]", cutoff))
     alone, _ = _run(root)
     assert result.delay_gyro_s == pytest.approx(alone.delay_gyro_s, abs=1e-9)
 

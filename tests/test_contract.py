@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imubio.contract import ALIGNMENTS, METRIC_COLUMNS, TRIAL_KEYS, ChainResult
-from imubio.run import cohort, results
+from imubio import rotations
+from imubio.contract import ALIGNMENTS, METRIC_COLUMNS, TRIAL_KEYS, ChainResult, Comparison, ImuTrial, SegmentTrial
+from imubio.run import cohort, results, timeseries
 from imubio.run.runner import run_study
 from imubio.study import load_study
 
@@ -63,6 +64,76 @@ def test_contract_both_chains_answer_the_same_calls(chain_results, kind):
     # the IMU put on the optical clock overlaps the optical recording
     assert max(time_mk[0], time_imu[0]) < min(time_mk[-1], time_imu[-1])
     assert all(isinstance(w, str) for w in result.warnings)
+
+
+# the fields each chain has no value for (None), as contract.ImuTrial and SegmentTrial say
+ONLY_STATIC = {"imu": ("omega_B", "f_sensor_B", "excluded"), "segments": ("com_G", "f_com_B", "gaps")}
+
+
+@pytest.mark.parametrize("kind", list(STUDIES))
+def test_contract_one_vocabulary_for_both_chains(chain_results, kind):
+    # the same types per trial whichever chain ran, read through the same fields
+    result = chain_results[kind]
+    names = result.trial_names
+    assert list(result.imu) == list(result.segments) == list(result.cutoff_hz) == names
+    for name in names:
+        imu, seg, cmp = result.imu[name], result.segments[name], result.comparisons[name]
+        assert type(imu) is ImuTrial and type(seg) is SegmentTrial and isinstance(cmp, Comparison)
+        assert type(result.cutoff_hz[name]) is float and 0 < result.cutoff_hz[name] < seg.fs / 2
+        assert seg.cutoff_hz is None or seg.cutoff_hz == result.cutoff_hz[name]
+        # the contract's per-trial calls are these fields, nothing recomputed
+        time, fs, omega_S, f_S = result.imu_in_si(name)
+        assert omega_S is imu.omega_S and f_S is imu.f_S and fs == imu.fs
+        np.testing.assert_array_equal(time, imu.time - result.lag_s_of(name))
+        assert result.segment_pose(name)[2] is seg.R_G_B
+        assert result.lag_s_of(name) == result.trial_figures()[name]["delay_gyro_s"]
+        # R_G_B and q_G_B are one orientation (1e-9: rounding of the conversion only)
+        ok = np.isfinite(seg.q_G_B).all(axis=1)
+        np.testing.assert_allclose(rotations.matrix_from_quat(seg.q_G_B[ok]), seg.R_G_B[ok], atol=1e-9)
+        series, used = cmp.compared_series()
+        assert used.dtype == bool and used.shape == cmp.time.shape and used.any()
+        assert all(v.shape == (len(cmp.time), 3) and unit in ("rad/s", "m/s^2") for v, unit in series.values())
+        rows = cmp.metric_rows()
+        assert tuple(rows.columns) == METRIC_COLUMNS and set(rows["trial"]) == {name}
+        for field, attrs in ONLY_STATIC.items():
+            for attr in attrs:
+                value = getattr(getattr(result, field)[name], attr)
+                assert (value is None) == (kind == "motion"), (field, attr)
+        # a caller's one code path: the compared samples' table of either chain
+        table = timeseries.compared_table(result, name)
+        assert len(table) == len(cmp.time) and table["used"].sum() == used.sum()
+
+
+# modules that take either chain's result; none asks which chain ran or what a result has
+CALLERS = ["imubio/exports/opensim_export.py", "imubio/chains/joint_imu.py", "imubio/run/timeseries.py",
+           "imubio/run/results.py", "imubio/run/cohort.py", "imubio/chains/checks.py"]
+CHAIN_TYPES = {"StudyResult", "MotionStudyResult", "TrialComparison", "MotionComparison"}
+# the names these modules give a chain's result or a trial of it (a getattr with a default on one probes it)
+CHAIN_VALUES = {"result", "proximal", "distal", "chain", "trial", "mk", "ik", "imu", "seg", "segment", "c", "cmp"}
+
+
+def _probes(tree: ast.AST) -> list[str]:
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            first = node.args[0].id if node.args and isinstance(node.args[0], ast.Name) else ""
+            if node.func.id == "hasattr" or (node.func.id == "getattr" and len(node.args) == 3
+                                             and first in CHAIN_VALUES):
+                found.append(f"{node.func.id}() at line {node.lineno}")
+            if node.func.id == "isinstance" and CHAIN_TYPES & {n.id for n in ast.walk(node) if isinstance(n, ast.Name)}:
+                found.append(f"isinstance on a chain's type at line {node.lineno}")
+        if isinstance(node, ast.Compare) and any(isinstance(n, ast.Attribute) and n.attr == "alignment"
+                                                 for n in ast.walk(node)):
+            found.append(f"a comparison of .alignment at line {node.lineno}")
+    return found
+
+
+def test_callers_of_either_chain_never_probe_it():
+    probes = {path: _probes(ast.parse((ROOT / path).read_text(encoding="utf-8"))) for path in CALLERS}
+    assert not any(probes.values()), {p: v for p, v in probes.items() if v}
+    # the scan finds what it looks for
+    assert len(_probes(ast.parse("hasattr(r, 'x')\ngetattr(trial, 'y', None)\nr.alignment == 'motion'\n"
+                                 "isinstance(r, StudyResult)"))) == 4
 
 
 @pytest.mark.parametrize("kind", list(STUDIES))

@@ -30,7 +30,7 @@ def test_goals_saturated_samples_flagged_and_left_out(result):
 
 
 def test_goals_natural_trials_are_the_goal_population(result):
-    errors = validation.marker_omega_errors(result.study.truth(), result.markers)
+    errors = validation.marker_omega_errors(result.study.truth(), result.segments)
     assert errors["natural"].sum() >= 3  # the twin's three natural-speed trials (data/README.md)
 
 

@@ -352,6 +352,10 @@ class _Partial:
         k = self._step
         return time[::k], fs / k, omega_S[::k], f_S[::k]
 
+    def rail_flags(self, name):  # on the IMU's samples, as the contract says
+        flags = self._result.rail_flags(name)
+        return None if flags is None else flags[::self._step]
+
 
 def _session_of(thigh, shank):
     from imubio.study.session import JointSpec, Session

@@ -16,6 +16,7 @@ import pytest
 
 from imubio import rotations, sensor
 from imubio.chains import pipeline, validation
+from imubio.comparison import force_at
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError
 from imubio.files.c3d import read_c3d, write_c3d
 from imubio.study import load_study, recordings
@@ -57,7 +58,7 @@ def test_lever_arm_measured_in_study_carries_the_force_to_the_com():
     np.testing.assert_array_equal(result.lever_arm_B, result.study.imu.lever_arm_B)
     name = next(iter(result.comparisons))
     c, ik = result.comparisons[name], result.imu[name]
-    np.testing.assert_allclose(c.f_imu_B, ik.f_at(result.study.imu.lever_arm_B))
+    np.testing.assert_allclose(c.f_imu_B, force_at(ik, result.study.imu.lever_arm_B))
     at_com = np.sqrt(np.nanmean((c.f_imu_B - c.f_markers_B)[c.used] ** 2))
     at_sensor = np.sqrt(np.nanmean((ik.f_sensor_B - c.f_markers_B)[c.used] ** 2))
     assert at_com < 0.5 * at_sensor
@@ -196,8 +197,8 @@ def test_run_pairs_trials_by_name_when_one_is_left_out():
     fewer = dataclasses.replace(study, sit_to_stand=study.sit_to_stand[1:])
     full, part = pipeline.run(study), pipeline.run(fewer)
     assert sorted(part.comparisons) == sorted(r.name for r in fewer.sit_to_stand)
-    errors_full = validation.marker_omega_errors(study.truth(), full.markers)
-    errors_part = validation.marker_omega_errors(fewer.truth(), part.markers)
+    errors_full = validation.marker_omega_errors(study.truth(), full.segments)
+    errors_part = validation.marker_omega_errors(fewer.truth(), part.segments)
     pd.testing.assert_frame_equal(errors_part, errors_full.loc[errors_part.index])
     assert errors_part["all axes [°/s]"].max() < 1.0  # a mis-paired truth would be tens of °/s
 

@@ -54,7 +54,7 @@ def test_results_calibration_equals_the_result(result, doc):
     assert np.linalg.det(R) == pytest.approx(1.0, abs=3e-6)
     assert doc["delay_gyro_s"] == pytest.approx(result.delay_gyro_s, rel=WRITTEN)
     np.testing.assert_allclose(doc["lever_arm_B_m"], result.lever_arm_B, rtol=WRITTEN)
-    assert doc["marker_cutoff_hz"] == pytest.approx(result.cutoff_hz, rel=WRITTEN)
+    assert doc["marker_cutoff_hz"] == pytest.approx(result.marker_cutoff_hz, rel=WRITTEN)
     assert "z = x × y" in doc["frames"]["S"]
 
 

@@ -7,7 +7,7 @@ to do, instead of ending in a crash deep inside or in a number that is silently 
 - the study's lists of recordings: unique trial names, no file listed twice
   (:func:`recording_lists`), and its marker labels (:func:`segment_labels`);
 - the IMU's units against its values, and accelerometer and gyro axes that belong together
-  (:func:`imu_units`, :func:`turn_axes`);
+  (:func:`imu_units`, :func:`turn_axes`; in :mod:`~imubio.chains.imu_checks`);
 - the anatomical labels and ``segment.side`` against the anatomy
   (:func:`anatomical_markers`) and against the motion of the trials
   (:func:`anatomy_from_motion`), for each segment kind: in standing every segment's long
@@ -15,7 +15,10 @@ to do, instead of ending in a crash deep inside or in a number that is silently 
   which points to the subject's right for both sides (ISB), so ω_z < 0 while the thigh
   rises, and the shank comes back from its lean over the feet about +z_B;
 - trials whose data do not move or do not agree as the study's other trials do
-  (:func:`dead_channels`, :func:`trial_motion`, :func:`trial_agreement`).
+  (:func:`dead_channels`, :func:`trial_motion`, :func:`trial_agreement`; the agreement in
+  :mod:`~imubio.chains.agreement_checks`).
+
+Every check is importable from here (``checks.<name>``), where it lives or not.
 
 Arrays are time-first; positions in metres in the lab frame G; angles in degrees.
 """
@@ -28,9 +31,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imubio.errors import AnatomyWarning, DataQualityWarning, StudyError
-from imubio.study import ImuSpec, SegmentSpec
-from imubio.units import ACCEL_UNITS, LOCAL_GRAVITY, STANDARD_GRAVITY
+from imubio.chains.agreement_checks import (  # noqa: F401 (the chain and the tests call them as checks.*)
+    MAX_RELATIVE_RMSE,
+    RMSE_OUTLIER_FACTOR,
+    RMSE_OUTLIER_FLOOR_DPS,
+    gyro_follows_markers,
+    mispaired_trials,
+    trial_agreement,
+)
+from imubio.chains.imu_checks import (  # noqa: F401 (likewise)
+    NOISE_RECORD_S,
+    NOISE_STILL_DPS,
+    dead_channels,
+    imu_units,
+    noise_record,
+    turn_axes,
+    turn_units,
+)
+from imubio.errors import AnatomyWarning, DataQualityWarning, StudyError, number_text
+from imubio.study import SegmentSpec
 
 #: A sit-to-stand moves the thigh's long axis by about 80°; a trial under this does not count.
 MIN_TRIAL_MOTION_DEG = 20.0
@@ -40,17 +59,6 @@ MIN_SHANK_MOTION_DEG = 6.0
 UPRIGHT_DEG = 45.0
 #: Epicondyle width over thigh length is about 0.25; above this the labels are not a thigh's.
 MAX_WIDTH_OVER_LENGTH = 0.6
-#: A trial's ω RMSE above this fraction of the marker ω's RMS is flagged (the twin: ~3 %).
-MAX_RELATIVE_RMSE = 0.25
-#: A trial's ω RMSE this many times the median of the study's other trials is flagged.
-RMSE_OUTLIER_FACTOR = 4.0
-#: ... and only when it is also above this [°/s] (several °/s is ordinary noise and delay).
-RMSE_OUTLIER_FLOOR_DPS = 3.0
-
-
-def _fmt(x: float, digits: int = 3) -> str:
-    """A number as text for a message (never ``np.float64(...)``)."""
-    return f"{float(x):.{digits}g}"
 
 
 # ----------------------------------------------------------------- the study's lists
@@ -137,200 +145,6 @@ def segment_labels(study) -> None:
                              "frame needs three different anatomical markers")
 
 
-# ----------------------------------------------------------------------------- the IMU
-def _g_of(accel_raw: np.ndarray, zero: float, sens: float) -> float:
-    """Median magnitude of the specific force [m/s²] if the values are in the given units."""
-    return float(np.median(np.linalg.norm((accel_raw - zero) / sens, axis=1)))
-
-
-def imu_units(imu: ImuSpec, accel: np.ndarray, gyro: np.ndarray, what: str, g: float = LOCAL_GRAVITY) -> None:
-    """Check that a static recording's accelerometer reads about 1 g in the units ``imu`` (the
-    study's ``[imu]``) gives.
-
-    A static set is mostly still, so the median magnitude of the specific force is
-    gravity. Values that read as 1 g only under another ``imu.accel_units`` (volts,
-    m/s², g), or only on the gyro's channels, say which setting is wrong.
-
-    Parameters
-    ----------
-    accel, gyro : ndarray, shape (N, 3) — as ``recordings.load_imu`` returns them (volts,
-        or SI for channels the study gives in other units)
-
-    Raises
-    ------
-    StudyError
-        The accelerometer does not read about ``g``; names the setting to check.
-    """
-    from imubio import sensor
-    from imubio.study.recordings import sensor_specs
-
-    accel_spec, _ = sensor_specs(imu)
-    unit = imu.accel_units
-    seen = _g_of(accel, accel_spec.nominal_zero, accel_spec.nominal_sensitivity)
-    if 0.7 * g <= seen <= 1.3 * g:
-        return
-    volts = sensor.spec_by_name(imu.accel_model)
-    raw = accel / (ACCEL_UNITS[unit] or 1.0)  # the numbers as the file holds them
-    reads = {"V": _g_of(raw, volts.nominal_zero, volts.nominal_sensitivity),
-             "m/s^2": _g_of(raw, 0.0, 1.0), "g": _g_of(raw, 0.0, 1.0 / STANDARD_GRAVITY)}
-    per_axis = ", ".join(_fmt(v) for v in np.median(raw, axis=0))
-    head = (f"{what}: at rest the accelerometer channels {list(imu.accel_channels)} read "
-            f"|f| ≈ {_fmt(seen)} m/s² as imu.accel_units = {unit!r} (median values {per_axis})"
-            f"; gravity is {_fmt(g)} m/s²")
-    fits = [u for u, v in reads.items() if u != unit and 0.7 * g <= v <= 1.3 * g]
-    if fits:
-        u = fits[0]
-        looks = {"V": "volts", "m/s^2": "m/s²", "g": "g"}[u]
-        both = {"V": " (imu.units = 'V' sets both sensors)",
-                "m/s^2": " (imu.units = 'SI' sets m/s² and rad/s)"}.get(u, "")
-        raise StudyError(f"{head}. The values look like {looks}: set imu.accel_units = {u!r}{both} "
-                         "in the study file")
-    for zero, sens in ((accel_spec.nominal_zero, accel_spec.nominal_sensitivity),
-                       (volts.nominal_zero, volts.nominal_sensitivity), (0.0, 1.0)):
-        if 0.7 * g <= _g_of(gyro, zero, sens) <= 1.3 * g:
-            raise StudyError(f"{head}, and the gyro channels {list(imu.gyro_channels)} do "
-                             "read it: imu.accel_channels and imu.gyro_channels look swapped")
-    raise StudyError(f"{head}. Check imu.accel_units, imu.accel_model "
-                     f"({imu.accel_model!r}) and imu.accel_channels")
-
-
-def _turns(imu: ImuSpec, accel_raw: np.ndarray, gyro_raw: np.ndarray, fs: float):
-    """Each stretch between two rests with one accelerometer axis up at both: (slice, up axis,
-    the gyro integrated over it [rad, as the study's units make it], shape (3,))."""
-    from imubio.rests import find_rests
-    from imubio.study.recordings import sensor_specs
-
-    accel_spec, gyro_spec = sensor_specs(imu)
-    try:
-        rests = find_rests(accel_raw, gyro_raw, fs)
-    except ValueError:
-        return
-    f = [(accel_raw[r] - accel_spec.nominal_zero).mean(0) for r in rests]
-    bias = np.mean([gyro_raw[r].mean(0) for r in rests], axis=0) if rests else 0.0
-    for i in range(len(rests) - 1):
-        u0, u1 = f[i] / np.linalg.norm(f[i]), f[i + 1] / np.linalg.norm(f[i + 1])
-        if u0 @ u1 < np.cos(np.radians(10.0)):
-            continue
-        s = slice(rests[i].stop, rests[i + 1].start)
-        theta = ((gyro_raw[s] - bias) / gyro_spec.nominal_sensitivity).sum(0) / fs
-        yield s, int(np.argmax(np.abs(u0))), theta
-
-
-def turn_axes(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_raw: np.ndarray,
-              fs: float) -> str | None:
-    """A note when the static set's turns show on another gyro axis than the one up.
-
-    A turn about the vertical between two rests with accelerometer axis k up must show
-    on gyro axis k; on another axis, the channel lists give the sensor's axes in
-    different orders. Returns the note (for an error message), or None.
-    """
-    angle = np.radians(abs(turn_angle_deg))
-    axes = "xyz"
-    for s, up, theta in _turns(imu, accel_raw, gyro_raw, fs):
-        k = int(np.argmax(np.abs(theta)))
-        if 0.75 * angle <= np.linalg.norm(theta) <= 1.25 * angle and k != up:
-            return (f"the turn at {_fmt(s.start / fs, 4)}–{_fmt(s.stop / fs, 4)} s, with "
-                    f"accelerometer axis {axes[up]} ({imu.accel_channels[up]!r}) up, shows "
-                    f"on gyro channel {imu.gyro_channels[k]!r} (the study's {axes[k]}): "
-                    "imu.accel_channels and imu.gyro_channels must list the sensor's x, y, z "
-                    "in the same order")
-    return None
-
-
-def turn_units(imu: ImuSpec, turn_angle_deg: float, accel_raw: np.ndarray, gyro_raw: np.ndarray,
-               fs: float) -> str | None:
-    """A note when the static set's turns integrate to 57.3 times (or 1/57.3 of) the turn angle.
-
-    A gyro logged in °/s read as rad/s (``imu.gyro_units = "rad/s"``, or ``imu.units = "SI"``)
-    integrates a 360° turn to 360 rad; one in rad/s read as °/s to 6.3°. Returns the note
-    naming the key to set, or None (no turn fits either way, or one fits as given).
-
-    Parameters
-    ----------
-    imu : ImuSpec — the study's ``[imu]``; turn_angle_deg : float — ``characterisation.turn_angle_deg``
-    accel_raw, gyro_raw : ndarray, shape (N, 3) — the static set as ``recordings.load_imu`` gives it
-    fs : float — its rate [Hz]
-    """
-    angle, deg = np.radians(abs(turn_angle_deg)), float(np.degrees(1.0))
-    seen = [(s, float(np.linalg.norm(theta)) / angle) for s, _, theta in _turns(imu, accel_raw, gyro_raw, fs)]
-    if not seen or any(0.75 <= r <= 1.25 for _, r in seen):
-        return None
-    for factor, given, looks in ((deg, "rad/s", "deg/s"), (1 / deg, "deg/s", "rad/s")):
-        fits = [(s, r) for s, r in seen if 0.75 <= r / factor <= 1.25]
-        if fits and imu.gyro_units == given:
-            s, r = fits[0]
-            return (f"the turn at {_fmt(s.start / fs, 4)}–{_fmt(s.stop / fs, 4)} s integrates to "
-                    f"{r * abs(turn_angle_deg):.0f}° as imu.gyro_units = {given!r}, {_fmt(r)} times "
-                    f"characterisation.turn_angle_deg = {turn_angle_deg:g}°: the gyro's values look like "
-                    f"{looks}, read as {given}; set imu.gyro_units = \"{looks}\" in the study file"
-                    + (" (imu.units = \"SI\" means m/s² and rad/s)" if given == "rad/s" else ""))
-    return None
-
-
-def dead_channels(imu: ImuSpec, name: str, accel_raw: np.ndarray, gyro_raw: np.ndarray) -> None:
-    """Warn of an IMU channel that is constant through a trial (dead or unplugged).
-
-    Warns
-    -----
-    DataQualityWarning
-        Names the trial and channel.
-    """
-    labels = list(imu.accel_channels) + list(imu.gyro_channels)
-    values = np.hstack([accel_raw, gyro_raw])
-    dead = [lab for lab, span in zip(labels, np.ptp(values, axis=0), strict=True) if span == 0]
-    if dead:
-        warnings.warn(f"trial {name!r}: IMU channel(s) {dead} do not change at all during the "
-                      "trial (a dead or unplugged channel); its ω and force are wrong. Check the "
-                      "sensor and its cable, or leave the trial out of sit_to_stand.files",
-                      DataQualityWarning, stacklevel=3)
-
-
-# --------------------------------------------------------------------------- anatomy
-#: A noise record's length [s]: refused below the first, warned below the second (the Allan
-#: deviation's bias instability sits at τ of tens to hundreds of seconds; docs/noise.md).
-NOISE_RECORD_S = (60.0, 600.0)
-#: |ω| above this in any 1-s mean of a noise record [°/s]: the sensor was moved.
-NOISE_STILL_DPS = 3.0
-
-
-def noise_record(name: str, omega_S: np.ndarray, fs: float) -> None:
-    """Refuse a ``[noise]`` record too short or not still for an Allan deviation; warn when short.
-
-    Parameters
-    ----------
-    omega_S : ndarray, shape (N, 3) — the calibrated gyro [rad/s]; fs — its rate [Hz]
-
-    Raises
-    ------
-    StudyError
-        Under the first of :data:`NOISE_RECORD_S` (seconds), or a 1-s mean of |ω| above :data:`NOISE_STILL_DPS`.
-
-    Warns
-    -----
-    DataQualityWarning
-        Under the second: the long-τ figures (bias instability, rate
-        random walk) are not resolved.
-    """
-    seconds = len(omega_S) / fs
-    short, enough = NOISE_RECORD_S
-    what = ("a still recording of the sensor alone, at least 10 minutes (better an hour or two), as "
-            "[noise] files")
-    if seconds < short:
-        raise StudyError(f"[noise] {name!r} is {_fmt(seconds, 3)} s long; the Allan deviation needs {what}")
-    block = max(int(fs), 1)
-    n = len(omega_S) // block
-    means = np.degrees(np.linalg.norm(omega_S[:n * block].reshape(n, block, 3).mean(axis=1), axis=1))
-    if np.nanmax(means) > NOISE_STILL_DPS:
-        k = int(np.nanargmax(means))
-        raise StudyError(f"[noise] {name!r} is not still: the gyro turns at {_fmt(means[k], 3)} °/s around "
-                         f"{_fmt(k * block / fs, 4)} s (a still sensor reads its noise, well under "
-                         f"{NOISE_STILL_DPS:g} °/s in any second); the Allan deviation needs {what}")
-    if seconds < enough:
-        warnings.warn(f"[noise] {name!r} is {_fmt(seconds / 60, 3)} min long: its white noise is measured, but "
-                      "the bias instability and rate random walk sit at averaging times it cannot resolve "
-                      "(they need 10 minutes at least, better an hour or two)", DataQualityWarning, stacklevel=3)
-
-
 def anatomical_markers(segment: SegmentSpec, name: str, proximal: np.ndarray, lateral: np.ndarray,
                        medial: np.ndarray) -> None:
     """Refuse anatomical labels whose distances are not a thigh's (proximal swapped).
@@ -365,8 +179,8 @@ def anatomical_markers(segment: SegmentSpec, name: str, proximal: np.ndarray, la
     if width > MAX_WIDTH_OVER_LENGTH * length:
         raise StudyError(
             f"pose {name!r}: the distal markers segment.lateral_distal = {seg.lateral_distal!r} "
-            f"and segment.medial_distal = {seg.medial_distal!r} are {_fmt(width * 1e3)} mm apart, "
-            f"but only {_fmt(length * 1e3)} mm from segment.proximal = {seg.proximal!r}; on a "
+            f"and segment.medial_distal = {seg.medial_distal!r} are {number_text(width * 1e3)} mm apart, "
+            f"but only {number_text(length * 1e3)} mm from segment.proximal = {seg.proximal!r}; on a "
             "thigh the epicondyles lie close together and far from the trochanter. The proximal "
             "label is swapped with a distal one: check these three labels")
 
@@ -421,9 +235,9 @@ def _anatomy(seg: SegmentSpec) -> _Anatomy:
     return _Anatomy("", 0.0, 0.0, "", "")
 
 
-def _pose_series(trial) -> np.ndarray:
-    """R_G_B of a trial, shape (N, 3, 3), finite frames only: from MarkerKinematics or an array."""
-    R = np.asarray(getattr(trial, "R_G_B", trial), float)
+def _finite_frames(R_G_B: np.ndarray) -> np.ndarray:
+    """A trial's R_G_B, shape (N, 3, 3), finite frames only."""
+    R = np.asarray(R_G_B, float)
     return R[np.isfinite(R).all(axis=(1, 2))]
 
 
@@ -435,7 +249,7 @@ def _rise_sense(y: np.ndarray, z: np.ndarray, incl: np.ndarray) -> float:
     return float(axis @ z_mean / (np.linalg.norm(axis) * np.linalg.norm(z_mean)))
 
 
-def anatomy_from_motion(segment: SegmentSpec, marker_trials: dict, up_G: np.ndarray,
+def anatomy_from_motion(segment: SegmentSpec, poses: dict[str, np.ndarray], up_G: np.ndarray,
                         sit_to_stand: bool = True) -> None:
     """Check ``segment.side`` and the anatomical labels against the trials' motion, per kind.
 
@@ -455,8 +269,9 @@ def anatomy_from_motion(segment: SegmentSpec, marker_trials: dict, up_G: np.ndar
     Parameters
     ----------
     segment : SegmentSpec
-    marker_trials : dict of str → MarkerKinematics, or of str → ndarray, shape (N, 3, 3)
-        Per trial, the segment frame R_G_B from the markers (NaN frames are skipped).
+    poses : dict of str → ndarray, shape (N, 3, 3)
+        Per trial, the segment frame R_G_B from the markers (``SegmentTrial.R_G_B``; NaN frames
+        are skipped).
     up_G : ndarray, shape (3,) — the lab's up, unit, in G
     sit_to_stand : bool — the trials are sit-to-stands (else only the long axis is checked)
 
@@ -472,8 +287,8 @@ def anatomy_from_motion(segment: SegmentSpec, marker_trials: dict, up_G: np.ndar
     if not spec.long_axis:
         return
     upright, senses = {}, {}
-    for name, trial in marker_trials.items():
-        R = _pose_series(trial)
+    for name, R_G_B in poses.items():
+        R = _finite_frames(R_G_B)
         if len(R) < 2:
             continue
         y, z = R[:, :, 1], R[:, :, 2]
@@ -528,178 +343,7 @@ def trial_motion(name: str, R_G_B: np.ndarray, up_G: np.ndarray) -> None:
     incl = np.degrees(np.arccos(np.clip(R[ok, :, 1] @ up_G, -1.0, 1.0)))
     moved = float(incl.max() - incl.min())
     if moved < MIN_TRIAL_MOTION_DEG:
-        warnings.warn(f"trial {name!r}: the thigh's inclination changes by only {_fmt(moved, 2)}° "
+        warnings.warn(f"trial {name!r}: the thigh's inclination changes by only {number_text(moved, 2)}° "
                       f"(a sit-to-stand changes it by about 80°); is it a static recording listed "
                       "in sit_to_stand.files? Its comparison says little", DataQualityWarning,
                       stacklevel=3)
-
-
-def _disagreement(omega_imu: np.ndarray, omega_markers: np.ndarray) -> tuple[float, float]:
-    """RMS of the difference and RMS of the marker ω [input unit], over finite samples."""
-    both = np.isfinite(omega_imu).all(1) & np.isfinite(omega_markers).all(1)
-    a, b = omega_imu[both], omega_markers[both]
-    if not both.any():
-        return np.nan, np.nan
-    return float(np.sqrt(np.mean((a - b) ** 2))), float(np.sqrt(np.mean(b ** 2)))
-
-
-def gyro_follows_markers(name: str, omega_markers_B: np.ndarray, omega_gyro_B: np.ndarray) -> bool:
-    """False, with a warning, when a trial's gyro does not follow its markers at all.
-
-    Before the delay is known: the RMS difference at zero delay above half the marker
-    ω's RMS (a delay of a few ms leaves a few per cent). Such a trial would pull the
-    delay estimate of every other trial to the edge of its window.
-
-    Parameters
-    ----------
-    omega_markers_B, omega_gyro_B : ndarray, shape (N, 3) — on the same samples [rad/s]
-
-    Warns
-    -----
-    DataQualityWarning
-    """
-    rmse, size = _disagreement(np.degrees(omega_gyro_B), np.degrees(omega_markers_B))
-    if np.isfinite(rmse) and rmse > RMSE_OUTLIER_FLOOR_DPS and rmse > 2 * MAX_RELATIVE_RMSE * size:
-        warnings.warn(f"trial {name!r}: the gyro does not follow the markers (ω differs by "
-                      f"{_fmt(rmse, 3)} °/s RMS on a motion of {_fmt(size, 3)} °/s); it sits out "
-                      "of the delay estimate. A gyro channel may be dead, sign-flipped or wired to "
-                      "another axis in this trial (check its IMU channels), or its IMU file is "
-                      "another trial's (check its entry in sit_to_stand.files)", DataQualityWarning,
-                      stacklevel=3)
-        return False
-    return True
-
-
-def trial_agreement(comparisons: dict) -> None:
-    """Warn of trials whose gyro-against-marker ω disagree far beyond noise.
-
-    Per trial, over the samples that enter the metrics and all three axes: the RMSE of
-    gyro against marker ω is flagged when it is above ``RMSE_OUTLIER_FLOOR_DPS`` and
-    either above ``MAX_RELATIVE_RMSE`` of the marker ω's own RMS (the gyro does not
-    follow the motion) or above ``RMSE_OUTLIER_FACTOR`` times the median of the study's
-    other trials.
-
-    Parameters
-    ----------
-    comparisons : dict of str → pipeline.TrialComparison
-
-    Warns
-    -----
-    DataQualityWarning
-        Names the trial, its RMSE, the motion's size and the other trials' median.
-    """
-    rows = {}
-    for name, c in comparisons.items():
-        _, imu, mark, _ = next(iter(c.pairs()))  # ω in °/s
-        rows[name] = _disagreement(imu, mark)
-    for name, (rmse, size) in rows.items():
-        others = [r for n, (r, _) in rows.items() if n != name]
-        typical = float(np.median(others)) if others else np.nan
-        poor = rmse > MAX_RELATIVE_RMSE * size or (others and rmse > RMSE_OUTLIER_FACTOR * typical)
-        if rmse > RMSE_OUTLIER_FLOOR_DPS and poor:
-            than = f"; the study's other trials: median {_fmt(typical, 2)} °/s" if others else ""
-            warnings.warn(
-                f"trial {name!r}: gyro and marker ω disagree by {_fmt(rmse, 3)} °/s RMS, "
-                f"{100 * rmse / size:.0f} % of the motion's {_fmt(size, 3)} °/s{than}. A gyro "
-                "channel may be dead, sign-flipped or wired to another axis in this trial, or "
-                "the trial is not a sit-to-stand; check its IMU channels before using its numbers",
-                DataQualityWarning, stacklevel=3)
-
-
-#: A trial's own lag this far [s] from the trials' median, or beyond ``filters.max_delay_s`` by
-#: this much, marks its files as another trial's (the twin's trials scatter by under 1 ms about
-#: the median; two rises paired across trials lie 80 ms and more from it).
-DRAG_FLOOR_S = 0.010
-#: The gyro's peak |ω| off the markers' by more than this fraction (the twin: under 3 %).
-PEAK_RATIO_OFF = 0.25
-#: The search for a trial's own lag spans this many times ``filters.max_delay_s``, and at least
-#: :data:`OWN_LAG_MIN_S` [s]: a mispaired trial's lies outside the study's window (the twin's:
-#: 81–166 ms), and a wider one finds spurious peaks in a trial with little motion left.
-OWN_LAG_SPAN, OWN_LAG_MIN_S = 4.0, 0.2
-#: A trial's own lag counts only when its usable peak |ω| is this fraction of the trials' median:
-#: a fast rise whose saturated stretch is left out keeps 11 °/s of 117 (the twin), too little
-#: motion to place its lag within 10 ms.
-OWN_LAG_MOTION = 0.25
-
-
-def _own_lag_s(x: np.ndarray, y: np.ndarray, fs: float, window_s: float) -> float:
-    """A trial's own lag of ``y`` behind ``x`` [s]; NaN when none within ±``window_s``."""
-    from imubio.errors import DegenerateInputError
-    from imubio.signals import estimate_lag_multi
-
-    try:
-        return float(estimate_lag_multi([(x, y)], fs, max_lag_s=window_s))
-    except DegenerateInputError:
-        return float("nan")
-
-
-def _peak_ratio(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    """Peak |ω| of the markers ``x`` and of the gyro ``y`` [°/s], over the samples both have."""
-    both = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
-    if not both.any():
-        return np.nan, np.nan
-    return tuple(float(np.degrees(np.linalg.norm(v[both], axis=1).max())) for v in (x, y))
-
-
-def mispaired_trials(pairs: dict, fs: float, max_delay_s: float) -> list[str]:
-    """The trials whose IMU and marker files look like two recordings, each named in a warning.
-
-    A trial paired with another trial's IMU file follows its markers well enough at zero delay
-    (two rises of one subject look alike) but drags the study's pooled delay. Its own lag,
-    estimated alone over a wider window than the study's, lies far from the other trials'
-    (more than :data:`DRAG_FLOOR_S` from their median, with three trials or more whose usable
-    motion places a lag, :data:`OWN_LAG_MOTION`) or lies outside ``±filters.max_delay_s`` by
-    as much, or its gyro's peak |ω| differs from its markers' by more than :data:`PEAK_RATIO_OFF`.
-
-    Parameters
-    ----------
-    pairs : dict of str → (ndarray, ndarray), each shape (N, 3)
-        Per trial, marker ω_B on the IMU's samples and gyro ω_B (NaN: left out) [rad/s].
-    fs : float — the IMU rate [Hz]
-    max_delay_s : float — ``filters.max_delay_s`` [s]
-
-    Returns
-    -------
-    list of str
-        The trials to leave out of the delay; empty when every trial is suspect (then the
-        gyro's scale, not the pairing, is the likelier fault, and the warning says so).
-
-    Warns
-    -----
-    DataQualityWarning
-        Names each suspect trial, its own lag and peaks against the others'.
-    """
-    lengths = [len(x) / fs for x, _ in pairs.values()]
-    if not lengths:
-        return []
-    window = min(max(OWN_LAG_SPAN * max_delay_s, OWN_LAG_MIN_S), 0.25 * min(lengths))
-    peaks = {n: _peak_ratio(x, y) for n, (x, y) in pairs.items()}
-    moving = OWN_LAG_MOTION * np.nanmedian([px for px, _ in peaks.values()])
-    own = {n: _own_lag_s(x, y, fs, max(window, max_delay_s)) for n, (x, y) in pairs.items()
-           if peaks[n][0] >= moving}
-    finite = [v for v in own.values() if np.isfinite(v)]
-    typical = float(np.median(finite)) if finite else np.nan
-    suspect = {}
-    for name in pairs:
-        lag = own.get(name, 0.0)  # not measured: not suspect by its lag
-        outside = not np.isfinite(lag) or abs(lag) > max_delay_s + DRAG_FLOOR_S
-        far = outside or (len(finite) >= 3 and abs(lag - typical) > DRAG_FLOOR_S)
-        px, py = peaks[name]
-        off = np.isfinite(px) and px > 0 and abs(py / px - 1.0) > PEAK_RATIO_OFF
-        if far or off:
-            suspect[name] = far, off
-    for name in suspect:
-        lag = ("not measured (too little motion)" if name not in own else f"no lag within ±{window * 1e3:.0f} ms"
-               if not np.isfinite(own[name]) else f"{own[name] * 1e3:.1f} ms")
-        px, py = peaks[name]
-        every = len(suspect) == len(pairs)
-        warnings.warn(
-            f"trial {name!r} drags the study's delay: its files may be another trial's (its own gyro "
-            f"lag behind the markers {lag}, the trials' median {typical * 1e3:.1f} ms; its gyro's peak "
-            f"|ω| {_fmt(py)} °/s against its markers' {_fmt(px)} °/s). "
-            + ("Every trial looks so, so they all stay in the delay: the gyro's scale may be off "
-               "(characterisation.calibration, imu.gyro_units) rather than the pairing. " if every else
-               "It sits out of the delay estimate. ")
-            + "Check that its entry in sit_to_stand.files pairs the IMU file and the marker file of one "
-            "recording", DataQualityWarning, stacklevel=3)
-    return [] if len(suspect) == len(pairs) else list(suspect)

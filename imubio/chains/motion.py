@@ -6,7 +6,8 @@ One public function a step, and :func:`run`:
 
     study file → IMU rates ω_S, f_S in SI (:func:`imu_rates`)
                → segment orientation q_G_B and ω_B from the optical system
-                 (:func:`segment_orientation`: markers → segment frame, or a rigid body)
+                 (:func:`segment_orientation`, in :mod:`~imubio.chains.optical_segment`: markers →
+                 segment frame, or a rigid body)
                → lag, R_B_S and gyro offset from the paired ω (:func:`align`)
                → RMSE and r per axis and of |ω|, in four stages (:func:`compare`)
 
@@ -27,77 +28,42 @@ writes files.
 from __future__ import annotations
 
 import copy
-import warnings
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 import pandas as pd
 
-from imubio import alignment, kinematics, markers, metrics, motion_checks, rotations, sensor, signals
+from imubio import alignment, metrics, motion_checks, rotations, sensor, signals
 from imubio.chains import checks
-from imubio.chains.unit import characterise_sensor
-from imubio.contract import ChainResult, clock_figures, peak_norm
+from imubio.chains.clocks import trial_imu
+from imubio.chains.optical_segment import LANDMARK_ROLES, choose_cutoff, segment_orientation
+from imubio.chains.unit import calibration_note, characterise_sensor
+from imubio.contract import ChainResult, Comparison, ImuTrial, SegmentTrial, clock_figures, peak_norm
 from imubio.errors import DegenerateInputError, StudyError, warnings_kept_on_failure
-from imubio.study import LANDMARKS, Recording, Study
+from imubio.study import Recording, Study
+from imubio.study.recordings import sensor_specs
 from imubio.units import RAW_UNITS
 
-__all__ = ["ImuRates", "SegmentMotion", "MotionComparison", "MotionStudyResult", "STAGES",
+__all__ = ["MotionComparison", "MotionStudyResult", "STAGES",
            "LANDMARK_ROLES", "imu_rates", "segment_orientation", "choose_cutoff", "align",
            "compare", "run"]
 
 #: Metric stages of :class:`MotionComparison`, in order (see the module docstring).
 STAGES = ("as shipped", "aligned", "bias removed", "low-pass")
-#: The landmark roles each anatomical segment kind needs, in the order its frame takes them.
-LANDMARK_ROLES = {k: v for k, v in LANDMARKS.items() if v}
-_FRAMES = {
-    "thigh": lambda p, seg: markers.segment_frame(*p, seg.side, exact_axis=seg.exact_axis or "long")[0],
-    "shank": lambda p, seg: markers.shank_frame(*p, seg.side, exact_axis=seg.exact_axis or "mediolateral")[0],
-    "foot": lambda p, seg: markers.foot_frame(*p, seg.side)[0],
-    "pelvis": lambda p, seg: markers.pelvis_frame(*p)[0],
-}
 
 
 # ------------------------------------------------------------------------- IMU
-@dataclass(frozen=True)
-class ImuRates:
-    """The IMU of one recording in SI, on its own clock.
-
-    Attributes
-    ----------
-    name : str
-    time : ndarray, shape (N,) — IMU clock [s]
-    fs : float — IMU rate [Hz]
-    omega_S : ndarray, shape (N, 3) — angular velocity of S, in S [rad/s]
-    f_S : ndarray, shape (N, 3) — specific force in S [m/s²]
-    calibration : str — what turned the logged values into SI (the characterisation set,
-        the datasheet model standing in for it, or the logger's own units)
-    saturated : ndarray of bool, shape (N,), or None — samples at a rail
-        (``sensor.saturated_samples``); None when the rails are not known (a logger's SI
-        output without ``imu.accel_rails`` and ``imu.gyro_rails`` in the study)
-    clock : str, clock_offset_s : float or None — as ``recordings.ImuSignals`` (IMU minus optical [s])
-    """
-
-    name: str
-    time: np.ndarray
-    fs: float
-    omega_S: np.ndarray
-    f_S: np.ndarray
-    calibration: str
-    saturated: np.ndarray | None = None
-    clock: str = "optical"
-    clock_offset_s: float | None = None
-
-
-def imu_rates(study: Study, rec: Recording) -> ImuRates:
+def imu_rates(study: Study, rec: Recording) -> ImuTrial:
     """The IMU of ``rec`` in SI: ω_S [rad/s] and f_S [m/s²], through the study's units.
 
     The signals go through the characterisation set, or the calibration file
     (``characterisation.calibration``), when the study has one (as notebook 01,
     ``unit.characterise_sensor``); without one that step is skipped: volts and counts
-    go through the datasheet model or the nominal scale (``ImuRates.calibration`` says
+    go through the datasheet model or the nominal scale (``ImuTrial.calibration`` says
     so), and °/s, rad/s, g and m/s² are converted by their factor, the logger's own
-    calibration taken as it is.
+    calibration taken as it is. Nothing is rotated into B here (``omega_B``, ``f_sensor_B``
+    and ``excluded`` are None): R_B_S is each trial's own, found later (:func:`align`).
 
     Parameters
     ----------
@@ -106,7 +72,7 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
 
     Returns
     -------
-    ImuRates
+    imubio.contract.ImuTrial
 
     Raises
     ------
@@ -122,9 +88,6 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
     >>> round(rates.fs, 6), rates.omega_S.shape[1], rates.calibration.startswith("characterisation")
     (500.0, 3, True)
     """
-    from imubio.chains.clocks import trial_imu
-    from imubio.study.recordings import sensor_specs
-
     calibrated = bool(study.characterisation) or study.calibration_file is not None
     cal = characterise_sensor(study) if calibrated else None
     sig = trial_imu(study, rec, cal)  # checks the channels, on the optical clock; g and °/s in SI, volts as volts
@@ -136,8 +99,7 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
                          "counts) go through one calibration, so give both raw or neither")
     if cal is not None:
         f_S, omega_S = cal.apply(acc, gyr)
-        how = ("characterisation set (notebook 01)" if study.calibration_file is None
-               else f"calibration file {study.calibration_file.name} (characterisation.calibration)")
+        how = calibration_note(study)
     elif au in RAW_UNITS:
         specs = sensor_specs(study.imu)
         f_S, omega_S = ((x - s.nominal_zero) / s.nominal_sensitivity for x, s in zip((acc, gyr), specs, strict=True))
@@ -151,180 +113,17 @@ def imu_rates(study: Study, rec: Recording) -> ImuRates:
     saturated = None
     if au == "V" or (study.imu.accel_rails is not None and study.imu.gyro_rails is not None):
         saturated = sensor.saturated_samples(acc, gyr, *sensor_specs(study.imu), fs)
-    return ImuRates(rec.name, np.asarray(time, float), fs, np.asarray(omega_S, float),
+    return ImuTrial(rec.name, np.asarray(time, float), fs, np.asarray(omega_S, float),
                     np.asarray(f_S, float), how, saturated, sig.clock, sig.clock_offset_s)
 
 
-# ---------------------------------------------------------------------- optical
-@dataclass(frozen=True)
-class SegmentMotion:
-    """Orientation and angular velocity of the segment B from the optical system.
-
-    Attributes
-    ----------
-    name : str
-    time : ndarray, shape (N,) — optical clock [s]
-    fs : float — optical rate [Hz]
-    q_G_B : ndarray, shape (N, 4) — orientation of B in G, scalar first, sign-continuous
-    omega_B : ndarray, shape (N, 3) — angular velocity of B, in B [rad/s]; NaN in gaps
-    cutoff_hz : float or None — low-pass applied to the pose [Hz] (None: as recorded)
-    fit_rms : ndarray, shape (N,) or None — RMS distance of the markers from a rigid fit of
-        their average shape [m] (:func:`imubio.markers.rigid_fit_rms`); None for a rigid body
-    frame : str — how B was built
-    """
-
-    name: str
-    time: np.ndarray
-    fs: float
-    q_G_B: np.ndarray
-    omega_B: np.ndarray
-    cutoff_hz: float | None
-    fit_rms: np.ndarray | None
-    frame: str
-
-
-def _landmark_labels(study: Study) -> list[str]:
-    seg = study.segment
-    roles = LANDMARK_ROLES[seg.kind]
-    missing = [r for r in roles if r not in seg.landmarks]
-    if missing:
-        raise StudyError(f"segment.kind is {seg.kind!r}, whose frame needs the landmarks "
-                         f"{', '.join(roles)}; segment.landmarks lacks {', '.join(missing)}")
-    return [seg.landmarks[r] for r in roles]
-
-
-def _marker_pose(study: Study, rec: Recording):
-    """(time, fs, R_G_B, fit_rms, frame text) from the markers of ``rec``."""
-    from imubio.study.recordings import load_markers
-
-    seg = study.segment
-    trial = load_markers(rec)
-    fs = float(trial.point_rate)
-
-    def points(labels):
-        xyz = trial.markers(list(labels))
-        never = [lab for k, lab in enumerate(labels) if not np.isfinite(xyz[:, k]).all(axis=1).any()]
-        if never:  # named here: the frame's own error would give indices into a list
-            raise DegenerateInputError(
-                f"trial {rec.name!r} ({rec.markers_file}): marker(s) {never} (segment."
-                f"{'cluster' if set(never) <= set(seg.cluster) else 'landmarks'}) are never seen in the "
-                "recording (every sample empty); the segment's frame needs them: check the labels against "
-                "the file (python -m imubio inspect), or track the segment with markers it has")
-        return markers.fill_gaps(xyz, fs, study.max_gap_s)
-
-    cluster = list(seg.cluster)
-    if seg.kind == "cluster":
-        if len(cluster) < 3:
-            raise StudyError(f"segment.kind is 'cluster' but segment.cluster names {cluster}; "
-                             "the cluster's frame needs at least 3 markers")
-        pts = points(cluster)
-        ref = markers.cluster_reference(pts)
-        fit = markers.fit_cluster(pts, ref)
-        R_M_C, _ = markers.cluster_frame(ref, seg.side)
-        return (trial.point_time, fs, fit.R_G_M @ R_M_C, fit.rms,
-                f"the cluster's own frame ({', '.join(cluster[:3])}: x from the first to the second, "
-                f"the third in the x–y plane, {seg.side} side), tracked by a rigid fit")
-    if seg.kind not in LANDMARK_ROLES:
-        raise StudyError(f"segment.kind is {seg.kind!r}; expected one of "
-                         f"{', '.join([*LANDMARK_ROLES, 'cluster', 'rigid_body'])}")
-    labels = _landmark_labels(study)
-    lm = points(labels)
-    frame = _FRAMES[seg.kind]
-    with warnings.catch_warnings():  # rigid_fit_rms needs 3 visible markers; fewer is NaN
-        warnings.simplefilter("ignore", RuntimeWarning)
-        if not cluster or set(cluster) <= set(labels):
-            # the landmarks are tracked themselves: the frame from them, frame by frame
-            R = frame(tuple(lm[:, i] for i in range(len(labels))), seg)
-            return (trial.point_time, fs, R, markers.rigid_fit_rms(lm), f"{seg.kind} frame from "
-                    f"the landmarks {', '.join(labels)} in every frame")
-        # technical cluster tracked; landmarks placed in it from the recording's average
-        pts = points(cluster)
-        ref = markers.cluster_reference(pts)
-        fit = markers.fit_cluster(pts, ref)
-        lm_M = np.nanmean(np.einsum("nji,nmj->nmi", fit.R_G_M, lm - fit.p_G_M[:, None]), axis=0)
-    R_M_B = frame(tuple(lm_M[i] for i in range(len(labels))), seg)
-    return (trial.point_time, fs, fit.R_G_M @ R_M_B, fit.rms,
-            f"{seg.kind} frame from the landmarks {', '.join(labels)} placed in the cluster "
-            f"{', '.join(cluster)} (their average over the recording), tracked by a rigid fit")
-
-
-def segment_orientation(study: Study, rec: Recording, cutoff_hz: float | None = None) -> SegmentMotion:
-    """Orientation q_G_B and ω_B of the segment in ``rec`` from the optical system.
-
-    ``segment.kind = "rigid_body"``: the pose table (``imu_files.read_pose_table`` with
-    ``study.optical``). Markers (C3D): gaps up to ``filters.max_gap_s`` filled, then
-
-    * ``"cluster"`` — the cluster fitted frame by frame to its average shape, its frame
-      by :func:`imubio.markers.cluster_frame` (the same anatomical sense left and right);
-    * ``"thigh"``, ``"shank"``, ``"foot"``, ``"pelvis"`` — the segment frame from the named
-      landmarks (:data:`LANDMARK_ROLES`; ``markers.segment_frame``, ``shank_frame``,
-      ``foot_frame``, ``pelvis_frame``): in every frame when the cluster is empty or made
-      of the landmarks; else the landmarks are placed in the cluster (their average over
-      the recording, since there are no static poses) and follow its rigid fit.
-
-    With ``cutoff_hz`` the quaternions are low-pass filtered (zero-phase, gap by gap) as
-    in ``pipeline.marker_kinematics``; ω_B follows by ``kinematics.angular_velocity``.
-
-    Parameters
-    ----------
-    study : Study
-    rec : Recording
-    cutoff_hz : float, optional
-        Low-pass of the pose [Hz]; None keeps the pose as recorded.
-
-    Returns
-    -------
-    SegmentMotion
-
-    Examples
-    --------
-    >>> from imubio.study import load_study
-    >>> study = load_study("data/real/gaitmap/study_left_foot.toml")
-    >>> seg = segment_orientation(study, study.trials[0], cutoff_hz=8.0)
-    >>> seg.fs, seg.omega_B.shape, seg.frame
-    (100.0, (3870, 3), 'foot frame from the landmarks L_TOE, L_FCC, L_FM5 in every frame')
-    """
-    kind = study.segment.kind
-    if kind == "rigid_body":
-        from imubio.study.recordings import load_pose
-
-        time, fs, q = load_pose(study, rec)
-        fit_rms, how = None, "the rigid body's own frame (the pose table's quaternions)"
-    else:
-        time, fs, R_G_B, fit_rms, how = _marker_pose(study, rec)
-        q = rotations.quat_from_matrix(R_G_B)
-    q = rotations.quat_unwrap(q)
-    if cutoff_hz is not None:
-        q = signals.lowpass_runs(q, fs, cutoff_hz)
-        q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    omega_B = kinematics.angular_velocity(q, fs, frame="body")
-    return SegmentMotion(rec.name, np.asarray(time, float), fs, q, omega_B,
-                         None if cutoff_hz is None else float(cutoff_hz), fit_rms, how)
-
-
-def choose_cutoff(study: Study, segment: SegmentMotion) -> tuple[float, str]:
-    """The common low-pass cut-off [Hz] and where it comes from.
-
-    ``filters.marker_cutoff_hz`` when the study sets it; else Winter's residual analysis
-    (``signals.residual_analysis``) on the optical quaternion components, pooled over every
-    gap-free stretch (dropouts do not pick the stretch), grid 1 Hz … min(20 Hz, 0.4 fs).
-    """
-    if study.marker_cutoff_hz is not None:
-        return float(study.marker_cutoff_hz), "filters.marker_cutoff_hz"
-    if not np.isfinite(segment.q_G_B).all(axis=1).any():
-        raise DegenerateInputError(f"trial {segment.name!r}: no optical sample; nothing to filter")
-    grid = np.arange(1.0, min(20.0, 0.4 * segment.fs) + 1e-9, 0.5)
-    _, _, fc = signals.residual_analysis(segment.q_G_B, segment.fs, grid)  # pooled over every stretch
-    return fc, "residual analysis of the optical quaternions"
-
-
 # -------------------------------------------------------------------- alignment
-def align(study: Study, segment: SegmentMotion, imu: ImuRates,
+def align(study: Study, segment: SegmentTrial, imu: ImuTrial,
           gyro: signals.Resampler | None = None) -> alignment.MotionAlignment:
     """Lag, R_B_S and the gyro offset of one trial from its paired angular velocities.
 
     :func:`imubio.alignment.align_from_motion` on the optical ω_B (as given: pass the
-    unfiltered :class:`SegmentMotion` to align on the signals as recorded) and the gyro's
+    unfiltered :class:`SegmentTrial` to align on the signals as recorded) and the gyro's
     ω_S, lag searched within ``filters.max_delay_s``. ``gyro``: the gyro's
     ``signals.Resampler(imu.time, imu.omega_S)`` if built already (:func:`run` shares it
     with :func:`compare`).
@@ -335,8 +134,9 @@ def align(study: Study, segment: SegmentMotion, imu: ImuRates,
 
 # ------------------------------------------------------------------- comparison
 @dataclass(frozen=True)
-class MotionComparison:
-    """The gyro against the optical ω_B on the optical samples, in the four :data:`STAGES`.
+class MotionComparison(Comparison):
+    """The gyro against the optical ω_B on the optical samples, in the four :data:`STAGES`: the
+    motion chain's :class:`imubio.contract.Comparison`.
 
     Attributes
     ----------
@@ -420,6 +220,13 @@ class MotionComparison:
                              "n": int(m["n"])})
         return pd.DataFrame(rows)
 
+    def compared_series(self, stage: str = "low-pass") -> tuple[dict[str, tuple[np.ndarray, str]], np.ndarray]:
+        """The gyro's and the optical ω_B at ``stage`` (both low-passed at the headline stage)
+        [rad/s], and ``used``: the samples where both are finite."""
+        a, b = self.omega_imu_B[stage], self.omega_ref_B[stage]
+        used = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+        return {"omega_B_imu": (a, "rad/s"), "omega_B_optical": (b, "rad/s")}, used
+
     def figures(self, stage: str = "low-pass") -> dict:
         """The headline figures at ``stage`` (:data:`imubio.contract.TRIAL_KEYS` but the
         saturation): ω_B RMSE [°/s] and r over the three axes pooled, samples compared,
@@ -434,7 +241,7 @@ class MotionComparison:
                 "delay_gyro_s": float(self.lag_s), "duration_s": float(self.time[-1] - self.time[0])}
 
 
-def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlignment,
+def compare(segment: SegmentTrial, imu: ImuTrial, aligned: alignment.MotionAlignment,
             cutoff_hz: float, gyro: signals.Resampler | None = None) -> MotionComparison:
     """The gyro against the optical ω_B at every stage (:data:`STAGES`).
 
@@ -445,9 +252,9 @@ def compare(segment: SegmentMotion, imu: ImuRates, aligned: alignment.MotionAlig
 
     Parameters
     ----------
-    segment : SegmentMotion
+    segment : SegmentTrial
         The optical side, as recorded (``cutoff_hz=None``).
-    imu : ImuRates
+    imu : ImuTrial
     aligned : MotionAlignment
         From :func:`align`.
     cutoff_hz : float
@@ -484,8 +291,8 @@ class MotionStudyResult(ChainResult):
     ----------
     study : Study
     notes : tuple of str — the steps skipped and what stands in for them
-    imu : dict of str → ImuRates
-    segments : dict of str → SegmentMotion — the optical side as recorded
+    imu : dict of str → ImuTrial
+    segments : dict of str → SegmentTrial — the optical side as recorded
     alignments : dict of str → MotionAlignment — lag, R_B_S, offset per trial
     cutoff_hz : dict of str → float — the common low-pass per trial [Hz]
     comparisons : dict of str → MotionComparison
@@ -503,11 +310,6 @@ class MotionStudyResult(ChainResult):
 
     alignment: ClassVar[str] = "motion"
     headline_stage: ClassVar[str] = "low-pass"
-
-    def metrics(self) -> pd.DataFrame:
-        """RMSE and r per trial, stage and axis (:meth:`MotionComparison.metric_rows`), one table."""
-        return self._memo("metrics", lambda: pd.concat([c.metric_rows() for c in self.comparisons.values()],
-                                                       ignore_index=True)).copy()
 
     def stage_table(self) -> pd.DataFrame:
         """RMSE and r per trial and stage, one row each (:meth:`MotionComparison.metrics`)."""
@@ -540,13 +342,8 @@ class MotionStudyResult(ChainResult):
     def R_B_S_of(self, name: str) -> np.ndarray:
         return self.alignments[name].R_B_S
 
-    def segment_pose(self, name: str) -> tuple[np.ndarray, float, np.ndarray]:
-        seg = self.segments[name]
-        return seg.time, seg.fs, rotations.matrix_from_quat(seg.q_G_B)
-
-    def imu_in_si(self, name: str) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
-        imu = self.imu[name]
-        return imu.time - self.alignments[name].lag_s, imu.fs, imu.omega_S, imu.f_S
+    def lag_s_of(self, name: str) -> float:
+        return self.alignments[name].lag_s
 
     def study_figures(self) -> dict:
         """The steps skipped and what stood in for them (``notes``)."""
@@ -611,7 +408,7 @@ def run(study: Study) -> MotionStudyResult:
                 if note not in notes:
                     notes.append(note)
         if study.segment.kind in LANDMARK_ROLES:  # the trials are any motion: only the long axis is checked
-            poses = {n: rotations.matrix_from_quat(s.q_G_B) for n, s in out["segments"].items()}
+            poses = {n: s.R_G_B for n, s in out["segments"].items()}
             checks.anatomy_from_motion(study.segment, poses, study.lab_up, sit_to_stand=False)
     return MotionStudyResult(study, tuple(notes), **out,
                              warnings=tuple(dict.fromkeys(str(w.message) for w in caught)))

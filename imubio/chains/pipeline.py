@@ -4,7 +4,10 @@ Each notebook calls one or two of these steps and shows it; :func:`run` is the s
 at once, in the one order it has, and returns a :class:`StudyResult` whose per-trial
 results are keyed by trial name. Each step calls the tested math in ``alignment``,
 ``characterisation``, ``markers``, ``kinematics`` and ``signals`` and adds no maths of its
-own. Data flow one way::
+own. The steps that take the study live here; those that take only values, by job, in
+:mod:`~imubio.chains.unit` (01), :mod:`~imubio.chains.poses` (02: the result of the poses, the
+subsets of them) and :mod:`~imubio.chains.delays` (04: the saturation guard, one delay over the
+trials), all importable from here. Data flow one way::
 
     study file → recordings → sensor characterisation (01)
                → five-pose calibration R_B_S, cluster → segment (02)
@@ -26,90 +29,43 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from imubio import alignment, characterisation, kinematics, markers, rotations, sensor, signals
-from imubio.chains import checks, motion
+from imubio.chains import checks, motion, validation
 from imubio.chains.clocks import trial_imu
+from imubio.chains.delays import (  # noqa: F401 (04, the steps notebook 04 calls)
+    SATURATION_GUARD_S,
+    _bridge,
+    _paired,
+    estimate_delay,
+    saturation_guard_s,
+)
+from imubio.chains.poses import (  # noqa: F401 (02, the steps notebook 02 calls)
+    AUTO_VERTICAL_MIN_POSES,
+    POSE_RESIDUAL_WARN_DEG,
+    POSE_SWAY_MAX_DPS,
+    SegmentCalibration,
+    _exact_axis,
+    _still_frames,
+    pose_subsets,
+)
 from imubio.chains.unit import (  # noqa: F401 (the notebooks' 01 steps)
     calibration_figures,
+    calibration_note,
     characterisation_recording,
     characterise_noise,
     characterise_sensor,
     noise_recording,
 )
-from imubio.comparison import EDGE_S, STAGE, TrialComparison, compare_trial, pooled_metrics  # noqa: F401 (04)
-from imubio.contract import ChainResult, clock_figures
+from imubio.comparison import EDGE_S, STAGE, TrialComparison, angular_acceleration_B, compare_trial, pooled_metrics  # noqa: F401 (04)
+from imubio.contract import ChainResult, ImuTrial, SegmentTrial, clock_figures
 from imubio.errors import DegenerateGeometryWarning, DegenerateInputError, StudyError, warnings_kept_on_failure
 from imubio.files.c3d import Trial
 from imubio.rests import find_rests, stillest_window
 from imubio.study import Recording, Study
-from imubio.study.recordings import ImuSignals, common_rate, each_file_read_once, load_markers, sensor_specs
+from imubio.study.recordings import each_file_read_once, load_markers, sensor_specs
 from imubio.units import LOCAL_GRAVITY
-
-#: Shortest guard band either side of a saturated sample, left out of the metrics too [s];
-#: the band widens to one period of the low-pass cut-off, over which the filter smears.
-SATURATION_GUARD_S = 0.05
-#: Largest residual angle a static pose may leave in eq. 1–5 before it is reported [deg]:
-#: far above sensor and marker noise, so a larger one means a wrong up axis, labels or pose.
-POSE_RESIDUAL_WARN_DEG = 3.0
-#: Largest rotation rate a static pose's stillest second may show and still be used [°/s rms]:
-#: postural sway while holding a pose is about 1 °/s; more is a movement, not a pose.
-POSE_SWAY_MAX_DPS = 3.0
-#: Fewest static poses with which ``lab_vertical="auto"`` estimates the true vertical.
-AUTO_VERTICAL_MIN_POSES = 4
 
 
 # ------------------------------------------------------------ 02 five-pose calibration
-@dataclass(frozen=True)
-class SegmentCalibration:
-    """What the static poses give (02): R_B_S by eq. 1–5 and the cluster-to-segment link.
-
-    Attributes
-    ----------
-    fit : alignment.RotationFit
-        ``fit.R_B_S``; residuals per pose, covariance, predicted error.
-    poses : pandas.DataFrame
-        One row per pose: the measured specific force in S and gravity direction in B.
-    reference_M : ndarray, shape (M, 3) — the cluster's reference configuration [m]
-    R_M_B : ndarray, shape (3, 3) — segment frame B in the cluster frame M
-    p_M_com : ndarray, shape (3,) — segment COM (B's origin) in M [m]
-    f_S : ndarray, shape (P, 3) — mean calibrated specific force per pose, in S [m/s²]
-    up_B : ndarray, shape (P, 3) — the true up direction per pose, in B (unit)
-    up_G : ndarray, shape (3,) — the true up direction in the lab frame G (unit)
-    lab_vertical : str — how up_G was found: ``"estimate"`` (fitted with R_B_S) or ``"given"``
-    R_G_B : ndarray, shape (P, 3, 3) — thigh orientation per pose, from the markers
-    map_covariance_S : ndarray, shape (9, 9) or None — the characterisation's error common to
-        every ``f_S`` (``AccelCalibration.map_covariance``), carried into every fit's covariance
-    """
-
-    fit: alignment.RotationFit
-    poses: pd.DataFrame
-    reference_M: np.ndarray
-    R_M_B: np.ndarray
-    p_M_com: np.ndarray
-    f_S: np.ndarray
-    up_B: np.ndarray
-    up_G: np.ndarray
-    lab_vertical: str
-    R_G_B: np.ndarray
-    map_covariance_S: np.ndarray | None = None
-
-    @property
-    def R_B_S(self) -> np.ndarray:
-        """The sensor-to-segment rotation (maps S coordinates into B)."""
-        return self.fit.R_B_S
-
-
-def _still_frames(trial: Trial, imu: ImuSignals, rest: slice) -> np.ndarray:
-    """Marker frame indices that fall inside an IMU rest (same clock, within a few ms)."""
-    t0, t1 = imu.time[rest.start], imu.time[rest.stop - 1]
-    return np.flatnonzero((trial.point_time >= t0) & (trial.point_time <= t1))
-
-
-def _exact_axis(segment) -> dict:
-    """The frame builder's ``exact_axis`` keyword when the study chose one (else the builder's
-    own default, the same convention)."""
-    return {} if segment.exact_axis is None else {"exact_axis": segment.exact_axis}
-
-
 def anatomical_frame(study: Study, name: str, anatomical_G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The segment frame B and its COM in G from the anatomical markers' mean positions in a pose.
 
@@ -225,6 +181,7 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
 
     Examples
     --------
+    >>> from imubio.chains.unit import characterise_sensor
     >>> from imubio.study import load_study
     >>> study = load_study()
     >>> seg = calibrate_segment(study, characterise_sensor(study))
@@ -286,80 +243,12 @@ def calibrate_segment(study: Study, sensor_cal: characterisation.SensorCalibrati
                               f_S[use], up_B[use], up_G, mode, R_G_B, common)
 
 
-def pose_subsets(segment_cal: SegmentCalibration, error_of=None) -> pd.DataFrame:
-    """How well every subset of the static poses fixes R_B_S (02): eq. 1–5 on each.
-
-    One row per subset of two or more poses, worst-conditioned first: the condition
-    number of its geometry (1–2 for well-spread gravity directions, large when they
-    bunch), the predicted 1σ error of R [°], and whether the fit warned. A subset whose
-    directions are parallel cannot be fitted and says so (``condition`` infinite).
-
-    Parameters
-    ----------
-    segment_cal : SegmentCalibration
-    error_of : callable, optional
-        ``error_of(R_B_S) -> float`` [°], e.g. the error against a twin's truth; adds an
-        ``actual [°]`` column.
-    """
-    from itertools import combinations
-
-    names = list(segment_cal.poses.index)
-    rows = []
-    for size in range(2, len(names) + 1):
-        for subset in combinations(range(len(names)), size):
-            idx = list(subset)
-            row = {"poses": "+".join(names[i] for i in idx), "n": size}
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                try:
-                    sub = alignment.fit_rotation(segment_cal.f_S[idx], segment_cal.up_B[idx],
-                                                 map_covariance_S=segment_cal.map_covariance_S)
-                except DegenerateInputError:
-                    sub = None
-            if sub is None:
-                row.update({"condition": np.inf, "predicted [°]": np.nan, "warned": True})
-                if error_of is not None:
-                    row["actual [°]"] = np.nan
-            else:
-                row.update({"condition": sub.condition, "predicted [°]": sub.predicted_error_deg,
-                            "warned": bool(caught)})
-                if error_of is not None:
-                    row["actual [°]"] = float(error_of(sub.R_B_S))
-            rows.append(row)
-    return pd.DataFrame(rows).set_index("poses").sort_values("condition", ascending=False, kind="stable")
+#: How the static chain builds B in a trial (``SegmentTrial.frame``).
+MARKER_FRAME = ("the segment frame of the static poses' anatomical markers, carried by the cluster's "
+                "rigid fit (low-passed)")
 
 
 # ------------------------------------------------------- 03 reference angular velocity
-@dataclass(frozen=True)
-class MarkerKinematics:
-    """Thigh kinematics of one trial from the marker cluster (03), at the point rate.
-
-    Attributes
-    ----------
-    name : str
-    time : ndarray, shape (N,) — optical clock [s]
-    fs : float — point rate [Hz]
-    cutoff_hz : float — low-pass cut-off applied to the cluster's pose (orientation and origin) [Hz]
-    R_G_B : ndarray, shape (N, 3, 3) — thigh orientation in the lab
-    q_G_B : ndarray, shape (N, 4) — the same as quaternions (w, x, y, z), sign-continuous
-    com_G : ndarray, shape (N, 3) — thigh COM in the lab [m]
-    omega_B : ndarray, shape (N, 3) — angular velocity of B, in B [rad/s]
-    f_com_B : ndarray, shape (N, 3) — specific force of the COM, in B [m/s²]
-    gaps : pandas.Series — fraction of missing samples per cluster marker, before filling
-    """
-
-    name: str
-    time: np.ndarray
-    fs: float
-    cutoff_hz: float
-    R_G_B: np.ndarray
-    q_G_B: np.ndarray
-    com_G: np.ndarray
-    omega_B: np.ndarray
-    f_com_B: np.ndarray
-    gaps: pd.Series
-
-
 def cluster_points(study: Study, recording: Recording) -> tuple[Trial, np.ndarray]:
     """The trial and its cluster markers, shape (N, M, 3) [m], gaps filled up to max_gap_s."""
     trial = load_markers(recording)
@@ -400,7 +289,7 @@ def choose_marker_cutoff(study: Study, cutoffs: np.ndarray | None = None
 
 
 def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCalibration,
-                      cutoff_hz: float, g: float = LOCAL_GRAVITY) -> MarkerKinematics:
+                      cutoff_hz: float, g: float = LOCAL_GRAVITY) -> SegmentTrial:
     """Thigh orientation, ω_B and COM specific force of one trial from the cluster (03).
 
     Markers are gap-filled (up to ``max_gap_s``), fitted to the cluster reference frame
@@ -431,81 +320,20 @@ def marker_kinematics(study: Study, recording: Recording, segment_cal: SegmentCa
                                                         up_G=segment_cal.up_G)
     if study.segment.kind == "thigh":   # the thigh's inclination changes by ~80° in a rise
         checks.trial_motion(recording.name, R_G_B, segment_cal.up_G)
-    return MarkerKinematics(recording.name, trial.point_time, float(trial.point_rate),
-                            float(cutoff_hz), R_G_B, q_G_B, com_G, omega_B, f_com_B, gaps)
-
-
-# ------------------------------------------------------------ 04 sit-to-stand comparison
-@dataclass(frozen=True)
-class ImuKinematics:
-    """Segment kinematics of one trial from the IMU at the sensor (04), on the IMU clock.
-
-    Attributes
-    ----------
-    name : str
-    time : ndarray, shape (N,) — IMU clock [s]
-    fs : float — IMU rate [Hz]
-    omega_B : ndarray, shape (N, 3) — gyro angular velocity, rotated into B, low-passed [rad/s]
-    f_sensor_B : ndarray, shape (N, 3) — specific force at the sensor, in B [m/s²]
-    saturated : ndarray of bool, shape (N,) — a gyro or accelerometer channel at its rail
-    excluded : ndarray of bool, shape (N,) — saturated samples and their filter guard band
-    clock : str — whose clock the IMU was on and, if its own, the offset and how it was found
-    clock_offset_s : float or None — IMU clock minus optical clock [s] (None: one clock)
-    """
-
-    name: str
-    time: np.ndarray
-    fs: float
-    omega_B: np.ndarray
-    f_sensor_B: np.ndarray
-    saturated: np.ndarray
-    excluded: np.ndarray
-    clock: str = "optical"
-    clock_offset_s: float | None = None
-
-    @property
-    def omega_dot_B(self) -> np.ndarray:
-        """Angular acceleration of B, in B, shape (N, 3) [rad/s²] (from the filtered ω_B)."""
-        return signals.derivative(self.omega_B, self.fs)
-
-    def f_at(self, lever_arm_B: np.ndarray) -> np.ndarray:
-        """Specific force at the point ``lever_arm_B`` from the sensor [m, in B], by eq. 6.
-
-        Returns shape (N, 3) [m/s²], in B.
-        """
-        return kinematics.point_acceleration(self.f_sensor_B, self.omega_B, self.omega_dot_B,
-                                             np.asarray(lever_arm_B, float))
-
-
-def _bridge(x: np.ndarray, flagged: np.ndarray) -> np.ndarray:
-    """``x`` (N, K) with flagged samples replaced by linear interpolation between neighbours."""
-    if not flagged.any() or flagged.all():
-        return x
-    k = np.arange(len(x))
-    out = x.copy()
-    for j in range(x.shape[1]):
-        out[flagged, j] = np.interp(k[flagged], k[~flagged], x[~flagged, j])
-    return out
-
-
-def saturation_guard_s(cutoff_hz: float) -> float:
-    """Guard band either side of a saturated sample that stays out of the metrics [s].
-
-    ``max(SATURATION_GUARD_S, 1 / cutoff_hz)``: one period of the low-pass cut-off, over
-    which the filter smears a clipped stretch, and never less than 0.05 s.
-    """
-    return max(SATURATION_GUARD_S, 1.0 / cutoff_hz)
+    return SegmentTrial(recording.name, trial.point_time, float(trial.point_rate), R_G_B, q_G_B, omega_B,
+                        float(cutoff_hz), MARKER_FRAME, com_G=com_G, f_com_B=f_com_B, gaps=gaps)
 
 
 def imu_kinematics(study: Study, recording: Recording, sensor_cal: characterisation.SensorCalibration,
-                   segment_cal: SegmentCalibration, cutoff_hz: float) -> ImuKinematics:
+                   segment_cal: SegmentCalibration, cutoff_hz: float) -> ImuTrial:
     """Gyro ω_B and the specific force at the sensor, in B, from the IMU (04).
 
     Calibrated sensor outputs are rotated into B with R_B_S and low-pass filtered at the
     markers' cut-off (so both systems see the same bandwidth). Samples at a rail (or a
     flat top near full scale) are flagged, bridged before filtering so they are not
     smeared across the trial, and kept out of the metrics with a guard band of
-    :func:`saturation_guard_s`. ``ImuKinematics.f_at`` carries the force to the COM (eq. 6).
+    :func:`saturation_guard_s`. ``comparison.force_at`` carries the force to the COM (eq. 6).
+    The calibrated outputs as logged, nothing bridged or filtered, are kept too (``omega_S``, ``f_S``).
     """
     imu = trial_imu(study, recording, sensor_cal)
     checks.dead_channels(study.imu, recording.name, imu.accel_raw, imu.gyro_raw)
@@ -520,80 +348,14 @@ def imu_kinematics(study: Study, recording: Recording, sensor_cal: characterisat
     R_B_S = segment_cal.R_B_S
     omega_B = signals.lowpass(omega_S @ R_B_S.T, imu.fs, cutoff_hz)
     f_sensor_B = signals.lowpass(f_S @ R_B_S.T, imu.fs, cutoff_hz)
-    return ImuKinematics(recording.name, imu.time, imu.fs, omega_B, f_sensor_B, saturated, excluded,
-                         imu.clock, imu.clock_offset_s)
+    f_S_logged, omega_S_logged = sensor_cal.apply(imu.accel_raw, imu.gyro_raw)
+    return ImuTrial(recording.name, imu.time, imu.fs, omega_S_logged, f_S_logged, calibration_note(study),
+                    saturated, imu.clock, imu.clock_offset_s, omega_B=omega_B, f_sensor_B=f_sensor_B,
+                    excluded=excluded)
 
 
-def _paired(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[str, ImuKinematics]):
-    """``(name, markers, imu)`` for every trial, matched by name (never by position)."""
-    if set(marker_trials) != set(imu_trials):
-        raise StudyError(f"marker trials {sorted(marker_trials)} and IMU trials {sorted(imu_trials)} "
-                         "differ; every sit-to-stand trial needs both")
-    return [(name, marker_trials[name], imu_trials[name]) for name in imu_trials]
-
-
-def estimate_delay(marker_trials: dict[str, MarkerKinematics], imu_trials: dict[str, ImuKinematics],
-                   max_delay_s: float = 0.05) -> float:
-    """One delay of the gyro behind the markers over all trials [s] (04).
-
-    The delay is the clock offset between the systems plus the gyro's analog-filter
-    lag: ``omega_gyro(t) ≈ omega_markers(t − delay)``. Saturated samples sit out, and so do
-    trials whose gyro does not follow their markers (:func:`checks.gyro_follows_markers`) or
-    whose files look like another trial's (:func:`checks.mispaired_trials`), each with a warning.
-    """
-    fs = common_rate([ik.fs for ik in imu_trials.values()], "sit-to-stand recordings")
-    window = f"the delay search window ±filters.max_delay_s = ±{max_delay_s:g} s"
-    pairs, longest, disagree = {}, 0.0, []
-    for name, mk, ik in _paired(marker_trials, imu_trials):
-        x = signals.resample(mk.time, mk.omega_B, ik.time)
-        y = np.where(ik.excluded[:, None], np.nan, ik.omega_B)
-        overlap = int((np.isfinite(x).all(1) & np.isfinite(y).all(1)).sum())
-        longest = max(longest, len(ik.time) / fs)
-        if overlap < 2 * max_delay_s * fs + 10:
-            why = (f"{window} needs more than {2 * max_delay_s:g} s" if len(ik.time) < 2 * max_delay_s * fs + 10
-                   else "too few to estimate a delay")
-            warnings.warn(f"trial {name!r}: only {overlap} IMU samples ({overlap / fs:.3g} s) overlap "
-                          f"usable marker data, {why}; it sits out of the delay estimate",
-                          DegenerateGeometryWarning, stacklevel=2)
-            continue
-        if checks.gyro_follows_markers(name, x, y):
-            pairs[name] = (x, y)
-        else:
-            disagree.append(name)
-    if not pairs and disagree:
-        raise DegenerateInputError(
-            f"IMU and marker data overlap in time in {len(disagree)} sit-to-stand trial(s) ({', '.join(disagree)}), "
-            "but in none does the gyro follow the markers (the warnings say by how much), so no delay "
-            "can be estimated. Likely: the IMU is on another segment than the markers' (two units "
-            "exchanged), the calibration is another unit's (characterisation.calibration, imu.sensor_id), "
-            f"the clocks differ by more than ±filters.max_delay_s = {max_delay_s:g} s, the cluster "
-            "labels are exchanged, or the trials' IMU files are paired with other trials' markers "
-            "(sit_to_stand.files)")
-    if not pairs:
-        if 2 * max_delay_s + 10 / fs > longest:
-            raise StudyError(f"{window} is longer than the trials allow (the longest is "
-                             f"{longest:.3g} s); the delay between the systems is a few ms: set "
-                             "filters.max_delay_s to a fraction of a second (default 0.05 s)")
-        raise DegenerateInputError("no sit-to-stand trial has IMU and marker data overlapping in "
-                                   "time; check the files' clocks and the cluster markers' gaps")
-    if max_delay_s * fs < 2:
-        raise StudyError(f"{window} is under 2 IMU samples at {fs:g} Hz; set filters.max_delay_s "
-                         "to at least a few samples (default 0.05 s)")
-    for name in checks.mispaired_trials(pairs, fs, max_delay_s):  # warned of; left out while others remain
-        del pairs[name]
-    try:
-        return signals.estimate_lag_multi(list(pairs.values()), fs, max_lag_s=max_delay_s)
-    except DegenerateInputError as err:
-        if "edge" not in str(err):
-            raise
-        raise DegenerateInputError(
-            f"the gyro-against-marker correlation peaks at the edge of {window}: the delay is "
-            "larger than that (raise filters.max_delay_s in the study file), or gyro and marker "
-            "ω do not match (check the IMU channels and the trials' clocks)") from None
-
-
-def system_delays(study: Study, marker_trials: dict[str, MarkerKinematics],
-                  imu_trials: dict[str, ImuKinematics]) -> tuple[float, float]:
+def system_delays(study: Study, marker_trials: dict[str, SegmentTrial],
+                  imu_trials: dict[str, ImuTrial]) -> tuple[float, float]:
     """Delays of the gyro and of the accelerometer behind the markers [s] (04).
 
     The gyro's is estimated from the data (:func:`estimate_delay`, within
@@ -605,8 +367,8 @@ def system_delays(study: Study, marker_trials: dict[str, MarkerKinematics],
     return delay_gyro, delay_gyro - sensor.filter_lag_s(gyro_spec) + sensor.filter_lag_s(accel_spec)
 
 
-def lever_arm(study: Study, marker_trials: dict[str, MarkerKinematics],
-              imu_trials: dict[str, ImuKinematics], delay_accel_s: float) -> tuple[np.ndarray, str]:
+def lever_arm(study: Study, marker_trials: dict[str, SegmentTrial],
+              imu_trials: dict[str, ImuTrial], delay_accel_s: float) -> tuple[np.ndarray, str]:
     """The lever arm sensor → COM in B [m]: the study's measured one, else fitted by eq. 6.
 
     Without a measured lever arm, eq. 6 is solved for it by least squares over every
@@ -620,7 +382,7 @@ def lever_arm(study: Study, marker_trials: dict[str, MarkerKinematics],
     for _, mk, ik in _paired(marker_trials, imu_trials):
         keep = ~ik.excluded
         f_P = signals.resample(mk.time, mk.f_com_B, ik.time - delay_accel_s)[keep]
-        blocks.append((f_P, ik.f_sensor_B[keep], ik.omega_B[keep], ik.omega_dot_B[keep]))
+        blocks.append((f_P, ik.f_sensor_B[keep], ik.omega_B[keep], angular_acceleration_B(ik)[keep]))
     stacked = [np.concatenate(parts) for parts in zip(*blocks, strict=True)]
     return kinematics.lever_arm_fit(*stacked), "fitted by eq. 6 (none measured in the study)"
 
@@ -638,10 +400,11 @@ class StudyResult(ChainResult):
     study : Study
     sensor_cal : characterisation.SensorCalibration — offsets, sensitivities, gyro axes (01)
     segment_cal : SegmentCalibration — R_B_S by eq. 1–5 and the cluster-to-segment link (02)
-    cutoff_hz : float — the marker low-pass cut-off [Hz] (03)
+    marker_cutoff_hz : float — the marker low-pass cut-off [Hz], one for the study (03);
+        ``cutoff_hz`` gives it per trial, as the contract asks
     residuals : pandas.DataFrame — Winter's residual curves per trial [mm] (03)
-    markers : dict of str → MarkerKinematics — marker ω_B and COM force per trial (03)
-    imu : dict of str → ImuKinematics — gyro ω_B and sensor force per trial (04)
+    segments : dict of str → SegmentTrial — marker orientation, ω_B and COM force per trial (03)
+    imu : dict of str → ImuTrial — the calibrated IMU, and its ω_B and sensor force in B, per trial (04)
     delay_gyro_s, delay_accel_s : float — delays of each sensor behind the markers [s] (04)
     lever_arm_B : ndarray, shape (3,) — sensor → COM, in B [m]; ``lever_arm_source`` says whence
     comparisons : dict of str → TrialComparison — IMU against markers per trial (04)
@@ -651,9 +414,9 @@ class StudyResult(ChainResult):
     study: Study
     sensor_cal: characterisation.SensorCalibration
     segment_cal: SegmentCalibration
-    cutoff_hz: float
+    marker_cutoff_hz: float
     residuals: pd.DataFrame
-    markers: dict
+    segments: dict
     imu: dict
     delay_gyro_s: float
     delay_accel_s: float
@@ -670,10 +433,10 @@ class StudyResult(ChainResult):
         """The true vertical in G, measured with R_B_S in the static poses (02)."""
         return self.segment_cal.up_G
 
-    def metrics(self) -> pd.DataFrame:
-        """RMSE and Pearson r per trial and axis (one row each; see ``TrialComparison.metrics``)."""
-        return self._memo("metrics", lambda: pd.concat([c.metrics() for c in self.comparisons.values()],
-                                                       ignore_index=True)).copy()
+    @property
+    def cutoff_hz(self) -> dict[str, float]:
+        """The low-pass of each trial's comparison [Hz]: the study's one marker cut-off."""
+        return {name: self.marker_cutoff_hz for name in self.comparisons}
 
     def pooled_metrics(self, *, min_coverage: float | None = None) -> pd.DataFrame:
         """RMSE and r over every trial and axis together (:func:`pooled_metrics`); with
@@ -694,15 +457,8 @@ class StudyResult(ChainResult):
     def R_B_S_of(self, name: str) -> np.ndarray:
         return self.segment_cal.R_B_S
 
-    def segment_pose(self, name: str) -> tuple[np.ndarray, float, np.ndarray]:
-        mk = self.markers[name]
-        return mk.time, mk.fs, mk.R_G_B
-
-    def imu_in_si(self, name: str) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
-        rec = next(r for r in self.study.sit_to_stand if r.name == name)
-        raw = trial_imu(self.study, rec, self.sensor_cal)
-        f_S, omega_S = self.sensor_cal.apply(raw.accel_raw, raw.gyro_raw)
-        return raw.time - self.delay_gyro_s, raw.fs, omega_S, f_S
+    def lag_s_of(self, name: str) -> float:
+        return self.delay_gyro_s
 
     def study_figures(self) -> dict:
         """The calibration (01), R_B_S and the lab vertical (02), the cut-off (03), the delays,
@@ -713,33 +469,21 @@ class StudyResult(ChainResult):
                "lab_up_G": seg.up_G, "lab_vertical": seg.lab_vertical,
                "delay_gyro_s": self.delay_gyro_s, "delay_accel_s": self.delay_accel_s,
                "lever_arm_B_m": self.lever_arm_B, "lever_arm_source": self.lever_arm_source,
-               "marker_cutoff_hz": self.cutoff_hz,
+               "marker_cutoff_hz": self.marker_cutoff_hz,
                "pooled": {"omega_B_rmse_deg_s": pooled.loc["omega_B", "rmse"],
                           "omega_B_r": pooled.loc["omega_B", "r"],
                           "f_com_B_rmse_m_s2": pooled.loc["f_com_B", "rmse"],
                           "f_com_B_r": pooled.loc["f_com_B", "r"],
                           "samples_compared": int(pooled.loc["omega_B", "n"] // 3)}}
-        truth = self.study.truth()
-        if truth is not None:
-            from imubio.chains import validation
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                doc["truth_errors"] = validation.goal_figures(self)
-            doc["truth_errors"]["delay_gyro_true_s"] = truth["delay_gyro_s"]
-            # the truly saturated gyro samples: in all, missed by the flagging, left in the metrics
-            saturation = validation.saturation_check(truth, self.comparisons).sum()
-            doc["truth_errors"]["saturated_true_samples"] = int(saturation["truly saturated"])
-            doc["truth_errors"]["saturated_missed_samples"] = int(saturation["missed"])
-            doc["truth_errors"]["saturated_in_metrics_samples"] = int(saturation["in the metrics"])
-            doc["goals"] = dict(validation.GOALS)
+        if self.study.truth() is not None:
+            doc.update(validation.truth_figures(self))
         return doc
 
 
 def _progress(items, progress: bool, desc: str):
     if not progress:
         return items
-    from tqdm.auto import tqdm
+    from tqdm.auto import tqdm  # only when a bar is asked: tqdm.auto adds ~0.2 s to a start-up
 
     return tqdm(items, desc=desc, unit="trial", leave=False)
 
@@ -786,7 +530,7 @@ def _run(study: Study, progress: bool) -> ChainResult:
         for rec in trials:
             marker_trials[rec.name] = marker_kinematics(study, rec, segment_cal, cutoff_hz)
             imu_trials[rec.name] = imu_kinematics(study, rec, sensor_cal, segment_cal, cutoff_hz)
-        checks.anatomy_from_motion(study.segment, marker_trials, segment_cal.up_G)
+        checks.anatomy_from_motion(study.segment, {n: s.R_G_B for n, s in marker_trials.items()}, segment_cal.up_G)
         delay_gyro, delay_accel = system_delays(study, marker_trials, imu_trials)
         arm, arm_source = lever_arm(study, marker_trials, imu_trials, delay_accel)
         comparisons = {name: compare_trial(mk, ik, delay_gyro, delay_accel, arm)

@@ -94,13 +94,20 @@ def characterise_sensor(study: Study, g: float = LOCAL_GRAVITY, accel_method: st
         raise StudyError(f"the characterisation set: {note}") from None
 
 
+def calibration_note(study: Study) -> str:
+    """What turned the study's logged values into SI when it is characterised (the set of
+    notebook 01, or its calibration file): ``ImuTrial.calibration``'s words."""
+    if study.calibration_file is None:
+        return "characterisation set (notebook 01)"
+    return f"calibration file {study.calibration_file.name} (characterisation.calibration)"
+
+
 def session_sections(study: Study, samples: int) -> dict[str, slice] | None:
     """The operator's sections of the characterisation session, or None to find them (01).
 
     From ``characterisation.sections`` (imucal's section list, JSON or CSV) or the
     ``characterisation.part_column`` of the session's CSV (imucal's annotated layout).
     """
-
     if study.sections is not None:
         sections = read_section_list(study.sections)
         late = [f"{k} ({v.start}–{v.stop})" for k, v in sections.items() if v.stop > samples]
@@ -144,7 +151,6 @@ def characterise_noise(study: Study, sensor_cal: characterisation.SensorCalibrat
         The study has no ``[noise]`` recording, or it is under a minute long or not still
         (:func:`imubio.chains.checks.noise_record`; under ten minutes it warns).
     """
-
     imu = noise_recording(study)
     if imu is None:
         raise StudyError(f"{study.path}: no [noise] recording; give a long still recording of the "

@@ -17,6 +17,8 @@ tests assert the same numbers.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pandas as pd
 
@@ -247,7 +249,7 @@ def marker_omega_errors(truth: TwinTruth, marker_trials: dict) -> pd.DataFrame:
     """RMSE of the markers' ω_B against the twin's true ω_B, per trial [°/s].
 
     ``truth`` is the study's (``study.truth()``); ``marker_trials`` maps trial names to
-    ``pipeline.MarkerKinematics``. Columns: per axis
+    ``contract.SegmentTrial`` (with its COM). Columns: per axis
     and over all three axes together; ``natural`` marks the natural-speed trials (the
     goal's population).
     """
@@ -286,7 +288,7 @@ def goal_figures(result) -> dict[str, float]:
     worst = characterisation_errors(result.sensor_cal, truth).max()
     figures = {k: float(worst[k]) for k in worst.index}
     figures["R_B_S_error_deg"] = rotation_error_deg(result.segment_cal.R_B_S, truth)
-    errors = marker_omega_errors(truth, result.markers)
+    errors = marker_omega_errors(truth, result.segments)
     figures["marker_omega_rmse_dps"] = float(errors.loc[errors["natural"], "all axes [°/s]"].max())
     pooled = covered_pooled_metrics(result)
     figures["gyro_omega_rmse_dps"] = float(pooled.loc["omega_B", "rmse"])
@@ -299,9 +301,24 @@ def goal_figures(result) -> dict[str, float]:
     figures["outlook_inclination_rmse_deg"] = float(natural["inclination_rmse_deg"].max())
     figures["outlook_com_rise_error_m"] = float(natural["com_rise_error_m"].abs().max())
     if study.noise and "noise" in truth:  # notebook 01's Allan deviation, when the study has a still recording
-
         figures.update(noise_goal_figures(noise_errors(characterise_noise(study, result.sensor_cal), truth)))
     return figures
+
+
+def truth_figures(result) -> dict:
+    """What ``results.json`` keeps of a static-pose chain's ``result`` on a twin study: every
+    goal's figure (:func:`goal_figures`), the true delay and the truly saturated gyro samples (in
+    all, missed by the flagging, left in the metrics) under ``truth_errors``, and the ``goals``."""
+    with warnings.catch_warnings():  # the outlook's warnings are notebook 07's to show
+        warnings.simplefilter("ignore")
+        errors = goal_figures(result)
+    truth = result.study.truth()
+    errors["delay_gyro_true_s"] = truth["delay_gyro_s"]
+    saturation = saturation_check(truth, result.comparisons).sum()
+    errors["saturated_true_samples"] = int(saturation["truly saturated"])
+    errors["saturated_missed_samples"] = int(saturation["missed"])
+    errors["saturated_in_metrics_samples"] = int(saturation["in the metrics"])
+    return {"truth_errors": errors, "goals": dict(GOALS)}
 
 
 def covered_pooled_metrics(result) -> pd.DataFrame:
@@ -309,7 +326,6 @@ def covered_pooled_metrics(result) -> pd.DataFrame:
     :data:`imubio.comparison.MIN_MOVEMENT_COVERAGE` of their movement (a trial whose gyro clipped
     over most of its movement has metrics of its still parts only), as ``results.json`` pools them;
     over every trial when none covers that much."""
-
     if not covering(result.comparisons, MIN_MOVEMENT_COVERAGE):
         return result.pooled_metrics()
     return result.pooled_metrics(min_coverage=MIN_MOVEMENT_COVERAGE)

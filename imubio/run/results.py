@@ -151,7 +151,7 @@ def study_results(result: ChainResult, *, movement_coverage: bool = True) -> dic
            "frames": FRAMES, "imu_units": study.imu.units, **result.study_figures(),
            "trials": result.trial_figures(),
            "warnings": [relative_text(w, folder) for w in result.warnings]}
-    if movement_coverage and hasattr(result, "movement_coverage"):
+    if movement_coverage and result.movement_coverage() is not None:
         _add_movement_coverage(result, doc)
     return doc
 

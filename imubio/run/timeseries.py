@@ -40,14 +40,9 @@ def compared_table(result, name: str) -> pd.DataFrame:
     """Trial ``name``'s two systems as the metrics compare them (see the module notes)."""
     c = result.comparisons[name]
     cols = {"time_s": c.time}
-    if result.alignment == "static_poses":  # on the IMU's samples, COM force too
-        series = {"omega_B_imu": (c.omega_imu_B, "rad/s"), "omega_B_markers": (c.omega_markers_B, "rad/s"),
-                  "f_com_B_imu": (c.f_imu_B, "m/s^2"), "f_com_B_markers": (c.f_markers_B, "m/s^2")}
-        used = c.used
-    else:  # the motion chain: on the optical samples, at its headline stage (both low-passed)
-        stage = result.headline_stage
-        series = {"omega_B_imu": (c.omega_imu_B[stage], "rad/s"), "omega_B_optical": (c.omega_ref_B[stage], "rad/s")}
-        used = np.isfinite(c.omega_imu_B[stage]).all(axis=1) & np.isfinite(c.omega_ref_B[stage]).all(axis=1)
+    # the static chain on the IMU's samples with the COM force; the motion chain on the optical
+    # samples at its headline stage (both low-passed): each comparison says which (contract.Comparison)
+    series, used = c.compared_series()
     for stem, (values, unit) in series.items():
         cols.update({f"{stem}_{a} [{unit}]": values[:, k] for k, a in enumerate(_AXES)})
     cols["used"] = np.asarray(used, dtype=int)

@@ -295,7 +295,7 @@ def _outlook_trials(result, name: str, method: str, gravities: tuple[str, ...]) 
     recs = {r.name: r for r in result.study.sit_to_stand}
     if name not in recs:
         raise StudyError(f"no sit-to-stand trial {name!r} in the study; it has {sorted(recs)}")
-    seg, mk = result.segment_cal, result.markers[name]
+    seg, mk = result.segment_cal, result.segments[name]
     raw = trial_imu(result.study, recs[name], result.sensor_cal)
     f_S, omega_S = result.sensor_cal.apply(raw.accel_raw, raw.gyro_raw)
     if method == "vqf":
