@@ -298,3 +298,11 @@ def test_tables_are_computed_once_and_callers_get_their_own_copy(chain_results, 
     # a result made from this one by dataclasses.replace is another result: nothing carried over
     other = dataclasses.replace(result, comparisons=dict(list(result.comparisons.items())[:1]))
     assert set(other.metrics()["trial"]) == {result.trial_names[0]}
+
+
+def test_modules_hold_one_job_each():
+    # issue 30: no module over about 500 lines, split by job; 550 leaves room for a docstring's
+    # growth, not for a second job (docs/library.md names each module's one)
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / "imubio").rglob("*.py")
+            if (n := len(p.read_text(encoding="utf-8").splitlines())) > 550}
+    assert not long, f"modules over 550 lines (split by job): {long}"
