@@ -54,7 +54,13 @@ STAGES = ("as shipped", "aligned", "bias removed", "low-pass")
 
 
 # ------------------------------------------------------------------------- IMU
-def imu_rates(study: Study, rec: Recording) -> ImuTrial:
+def _sensor_calibration(study: Study):
+    """The study's characterisation (its set or its calibration file), or None without one."""
+    calibrated = bool(study.characterisation) or study.calibration_file is not None
+    return characterise_sensor(study) if calibrated else None
+
+
+def imu_rates(study: Study, rec: Recording, sensor_cal=None) -> ImuTrial:
     """The IMU of ``rec`` in SI: ω_S [rad/s] and f_S [m/s²], through the study's units.
 
     The signals go through the characterisation set, or the calibration file
@@ -69,6 +75,9 @@ def imu_rates(study: Study, rec: Recording) -> ImuTrial:
     ----------
     study : Study
     rec : Recording
+    sensor_cal : SensorCalibration, optional
+        The study's characterisation, when the caller has it (the chain computes it once for
+        every trial); computed here when the study has one and none is given.
 
     Returns
     -------
@@ -88,11 +97,10 @@ def imu_rates(study: Study, rec: Recording) -> ImuTrial:
     >>> round(rates.fs, 6), rates.omega_S.shape[1], rates.calibration.startswith("characterisation")
     (500.0, 3, True)
     """
-    calibrated = bool(study.characterisation) or study.calibration_file is not None
-    cal = characterise_sensor(study) if calibrated else None
+    cal = sensor_cal if sensor_cal is not None else _sensor_calibration(study)
     sig = trial_imu(study, rec, cal)  # checks the channels, on the optical clock; g and °/s in SI, volts as volts
     time, acc, gyr = sig.time, sig.accel_raw, sig.gyro_raw
-    fs = sig.fs  # uniform: imu_files.uniform_rate checked it (C3D: the analog rate)
+    fs = sig.fs  # uniform: tables.uniform_rate checked it (C3D: the analog rate)
     au, gu = study.imu.accel_units, study.imu.gyro_units
     if (au in RAW_UNITS) != (gu in RAW_UNITS):
         raise StudyError(f"imu.accel_units is {au!r} and imu.gyro_units {gu!r}; raw outputs (volts, "
@@ -382,8 +390,9 @@ def run(study: Study) -> MotionStudyResult:
                      "(alignment.align_from_motion); the lab's vertical is not needed")
     out = {k: {} for k in ("imu", "segments", "alignments", "cutoff_hz", "comparisons")}
     with warnings_kept_on_failure() as caught:
+        sensor_cal = _sensor_calibration(study)  # once for every trial
         for rec in study.sit_to_stand:
-            imu = imu_rates(study, rec)
+            imu = imu_rates(study, rec, sensor_cal)
             seg = segment_orientation(study, rec)
             files = (rec.pose or rec.c3d, rec.csv or rec.hdf5 or rec.c3d)
             motion_checks.imu_plausible(rec.name, files[1], imu.f_S, imu.omega_S, study.imu.accel_units)

@@ -95,7 +95,7 @@ def _marker_pose(study: Study, rec: Recording):
 def segment_orientation(study: Study, rec: Recording, cutoff_hz: float | None = None) -> SegmentTrial:
     """Orientation q_G_B and ω_B of the segment in ``rec`` from the optical system.
 
-    ``segment.kind = "rigid_body"``: the pose table (``imu_files.read_pose_table`` with
+    ``segment.kind = "rigid_body"``: the pose table (``pose_files.read_pose_table`` with
     ``study.optical``). Markers (C3D): gaps up to ``filters.max_gap_s`` filled, then
 
     * ``"cluster"`` — the cluster fitted frame by frame to its average shape, its frame
