@@ -330,3 +330,25 @@ def test_outlook_by_gravity_equals_one_outlook_per_model():
         np.testing.assert_array_equal(trial.strapdown.p_E, both["rests"][name].strapdown.p_E)
     with pytest.raises(StudyError, match="no sit-to-stand trial 'nope' in the study; it has sts_natural_1"):
         orientation.outlook_by_gravity(result, trials=["nope"])
+
+
+def test_notebook_07s_outlook_is_the_filters_run_on_the_trials_it_shows():
+    # VQF on the featured trials (or all), both gravity models from one pass; Madgwick on those shown
+    from imubio.chains import orientation, pipeline
+    from imubio.report import outlook
+    from imubio.study import load_study
+
+    result = pipeline.run(load_study())
+    featured = outlook.imu_only(result)
+    assert featured.shown == result.featured_trials() == list(featured.vqf) == list(featured.madgwick)
+    name = featured.shown[0]
+    alone = orientation.outlook_trial(result, name)
+    np.testing.assert_array_equal(featured.vqf[name].strapdown.p_E, alone.strapdown.p_E)
+    constant = orientation.outlook_trial(result, name, gravity="constant")
+    np.testing.assert_array_equal(featured.vqf_constant_g[name].com_imu_L, constant.com_imu_L)
+    madgwick = orientation.outlook_trial(result, name, method="madgwick").metrics()
+    table = featured.inclination()
+    assert table.loc[name, "Madgwick RMSE [°]"] == madgwick["inclination_rmse_deg"]
+    assert table.loc[name, "VQF RMSE [°]"] == alone.metrics()["inclination_rmse_deg"]
+    every = outlook.imu_only(result, every_trial=True)
+    assert list(every.vqf) == result.trial_names and list(every.madgwick) == featured.shown
